@@ -1,0 +1,3 @@
+from avatar_steps.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,236 @@
+"""The one renderer: moderngl on a standalone EGL context (Mesa llvmpipe here).
+
+One GL context per process (:func:`context`); meshes are drawn through the
+project's camera model (:meth:`Camera.gl_projection`), so a vertex lands on the
+pixel that :meth:`Camera.project` predicts. Images come back in OpenCV's row
+order: row 0 at the top.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from avatar_steps.cameras import Camera
+
+_CTX = None
+
+
+def context():
+    """The process's GL context (created once, headless through EGL)."""
+    global _CTX
+    if _CTX is None:
+        import moderngl
+
+        try:
+            _CTX = moderngl.create_standalone_context(backend="egl")
+        except Exception as e:  # pragma: no cover - depends on the machine
+            raise RuntimeError(
+                "could not create a headless OpenGL context through EGL "
+                f"({e}); install libegl1, libegl-mesa0 and libgl1-mesa-dri"
+            ) from None
+    return _CTX
+
+
+_MESH_VS = """
+#version 330
+uniform mat4 mvp;
+uniform mat4 view;
+in vec3 in_pos;
+in vec3 in_normal;
+in vec3 in_color;
+in int in_label;
+out vec3 v_normal;
+out vec3 v_color;
+out float v_depth;
+flat out int v_label;
+void main() {
+    vec4 pc = view * vec4(in_pos, 1.0);
+    v_depth = pc.z;
+    v_normal = in_normal;
+    v_color = in_color;
+    v_label = in_label;
+    gl_Position = mvp * vec4(in_pos, 1.0);
+}
+"""
+
+_MESH_FS = """
+#version 330
+uniform vec3 light_dir;
+uniform float ambient;
+uniform bool shade;
+in vec3 v_normal;
+in vec3 v_color;
+in float v_depth;
+flat in int v_label;
+layout(location = 0) out vec4 out_color;
+layout(location = 1) out int out_label;
+layout(location = 2) out int out_face;
+layout(location = 3) out float out_depth;
+void main() {
+    vec3 c = v_color;
+    if (shade) {
+        vec3 n = normalize(v_normal);
+        // Two-sided: thin parts seen from behind are lit like their front.
+        float d = abs(dot(n, light_dir));
+        c = c * (ambient + (1.0 - ambient) * d);
+    }
+    out_color = vec4(c, 1.0);
+    out_label = v_label;
+    out_face = gl_PrimitiveID + 1;
+    out_depth = v_depth;
+}
+"""
+
+
+@dataclass
+class Rendering:
+    """What one view of a mesh gives.
+
+    Attributes
+    ----------
+    rgb : (H, W, 3) uint8
+        Shaded colour, black where nothing is drawn.
+    mask : (H, W) bool
+        Silhouette: pixels whose centre a triangle covers.
+    depth : (H, W) float32
+        Camera-frame z in metres, ``inf`` on the background.
+    label : (H, W) int32
+        The per-vertex label of the front surface (provoking vertex), -1 on the background.
+    face : (H, W) int32
+        Index of the front triangle, -1 on the background.
+    """
+
+    rgb: np.ndarray
+    mask: np.ndarray
+    depth: np.ndarray
+    label: np.ndarray
+    face: np.ndarray
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (N, 3) of a triangle mesh."""
+    v = vertices[faces]
+    fn = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    n = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return n / np.maximum(norm, 1e-12)
+
+
+class MeshRenderer:
+    """Render one triangle mesh from many cameras, reusing GL buffers.
+
+    Parameters
+    ----------
+    vertices : (N, 3) float, world frame, metres.
+    faces : (F, 3) int.
+    colors : (N, 3) float in 0..1 or uint8, optional (white when absent).
+    labels : (N,) int, optional per-vertex label (body part), -1 when absent.
+    """
+
+    def __init__(self, vertices, faces, colors=None, labels=None):
+        ctx = context()
+        self.ctx = ctx
+        vertices = np.asarray(vertices, np.float64)
+        faces = np.asarray(faces, np.int64)
+        n = len(vertices)
+        if colors is None:
+            colors = np.ones((n, 3))
+        colors = np.asarray(colors)
+        if colors.dtype == np.uint8:
+            colors = colors / 255.0
+        if labels is None:
+            labels = np.full(n, -1)
+        normals = vertex_normals(vertices, faces)
+        self._vbo = [
+            ctx.buffer(vertices.astype("f4").tobytes()),
+            ctx.buffer(normals.astype("f4").tobytes()),
+            ctx.buffer(np.asarray(colors, "f4").tobytes()),
+            ctx.buffer(np.asarray(labels, "i4").tobytes()),
+        ]
+        self._ibo = ctx.buffer(faces.astype("i4").tobytes())
+        self.prog = _program(ctx, "mesh", _MESH_VS, _MESH_FS)
+        self.vao = ctx.vertex_array(
+            self.prog,
+            [
+                (self._vbo[0], "3f", "in_pos"),
+                (self._vbo[1], "3f", "in_normal"),
+                (self._vbo[2], "3f", "in_color"),
+                (self._vbo[3], "i", "in_label"),
+            ],
+            index_buffer=self._ibo,
+            index_element_size=4,
+        )
+
+    def render(self, cam: Camera, light_dir=(0.3, 0.8, 0.5), ambient=0.35, shade=True) -> Rendering:
+        """Render from ``cam``; see :class:`Rendering`."""
+        ctx = self.ctx
+        w, h = cam.width, cam.height
+        fbo = _framebuffer(ctx, w, h)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        # glClear with float values is undefined on integer attachments: zero them explicitly.
+        zeros = np.zeros((h, w), np.int32).tobytes()
+        fbo.color_attachments[1].write(zeros)
+        fbo.color_attachments[2].write(zeros)
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.CULL_FACE)
+        ctx.disable(ctx.BLEND)
+        view = cam.gl_view()
+        mvp = cam.gl_projection() @ view
+        self.prog["mvp"].write(mvp.T.astype("f4").tobytes())
+        self.prog["view"].write(view.T.astype("f4").tobytes())
+        ld = np.asarray(light_dir, float)
+        self.prog["light_dir"].value = tuple(ld / np.linalg.norm(ld))
+        self.prog["ambient"].value = float(ambient)
+        self.prog["shade"].value = bool(shade)
+        # The label and face attachments clear to 0; shift by one so that -1 means background.
+        self.vao.render()
+        rgba = np.frombuffer(fbo.color_attachments[0].read(), np.uint8).reshape(h, w, 4)[::-1]
+        label = np.frombuffer(fbo.color_attachments[1].read(), np.int32).reshape(h, w)[::-1]
+        face = np.frombuffer(fbo.color_attachments[2].read(), np.int32).reshape(h, w)[::-1]
+        depth = np.frombuffer(fbo.color_attachments[3].read(), np.float32).reshape(h, w)[::-1]
+        mask = face > 0
+        depth = np.where(mask, depth, np.inf).astype(np.float32)
+        label = np.where(mask, label, -1).astype(np.int32)
+        return Rendering(
+            rgb=np.ascontiguousarray(rgba[..., :3]),
+            mask=np.ascontiguousarray(mask),
+            depth=depth,
+            label=label,
+            face=(face - 1).astype(np.int32),
+        )
+
+    def release(self):
+        self.vao.release()
+        for b in self._vbo:
+            b.release()
+        self._ibo.release()
+
+
+_PROGRAMS: dict = {}
+_FBOS: dict = {}
+
+
+def _program(ctx, key, vs, fs):
+    if key not in _PROGRAMS:
+        _PROGRAMS[key] = ctx.program(vertex_shader=vs, fragment_shader=fs)
+    return _PROGRAMS[key]
+
+
+def _framebuffer(ctx, w, h):
+    key = (w, h)
+    if key not in _FBOS:
+        _FBOS[key] = ctx.framebuffer(
+            color_attachments=[
+                ctx.texture((w, h), 4, dtype="f1"),
+                ctx.texture((w, h), 1, dtype="i4"),
+                ctx.texture((w, h), 1, dtype="i4"),
+                ctx.texture((w, h), 1, dtype="f4"),
+            ],
+            depth_attachment=ctx.depth_renderbuffer((w, h)),
+        )
+    return _FBOS[key]

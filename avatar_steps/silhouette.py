@@ -1,0 +1,78 @@
+"""Silhouettes by thresholded background subtraction (the paper's section 3.1).
+
+The difference between an image and the plate of its empty scene is measured
+in CIELAB with the lightness down-weighted, so that shading and soft shadows
+(which mostly change lightness) count less than a change of colour. The
+thresholded difference is cleaned by a morphological opening and closing, small
+holes are filled and only the largest connected component is kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SegmentParams:
+    """Background subtraction settings.
+
+    threshold : float
+        Difference (CIELAB units, lightness weighted) above which a pixel is subject.
+    lightness_weight : float
+        Weight of the lightness difference, 0..1 (1 = plain Lab distance).
+    open_px, close_px : int
+        Radii of the opening (removes speckle) and closing (bridges gaps), pixels.
+    hole_px : int
+        Holes smaller than this many pixels are filled.
+    """
+
+    threshold: float = 12.0
+    lightness_weight: float = 0.5
+    open_px: int = 1
+    close_px: int = 1
+    hole_px: int = 64
+
+
+def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: float = 0.5) -> np.ndarray:
+    """Per-pixel difference (H, W) float32 of two RGB uint8 images in weighted CIELAB."""
+    import cv2
+
+    a = cv2.cvtColor(image, cv2.COLOR_RGB2LAB).astype(np.float32)
+    b = cv2.cvtColor(plate, cv2.COLOR_RGB2LAB).astype(np.float32)
+    # 8-bit Lab stores L in 0..255 for 0..100; rescale so that all three channels are Lab units.
+    d = a - b
+    d[..., 0] *= (100.0 / 255.0) * lightness_weight
+    return np.sqrt((d * d).sum(axis=2))
+
+
+def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = SegmentParams()) -> np.ndarray:
+    """Silhouette (H, W) bool of the subject in ``image`` against its background ``plate``."""
+    import cv2
+    from skimage.morphology import remove_small_holes
+
+    d = color_difference(image, plate, params.lightness_weight)
+    fg = (d > params.threshold).astype(np.uint8)
+    if params.open_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.open_px + 1,) * 2)
+        fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, k)
+    if params.close_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.close_px + 1,) * 2)
+        fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, k)
+    return clean_mask(fg.astype(bool), params.hole_px)
+
+
+def clean_mask(mask: np.ndarray, hole_px: int = 64) -> np.ndarray:
+    """Keep the largest 8-connected component and fill holes under ``hole_px`` pixels."""
+    import cv2
+    from skimage.morphology import remove_small_holes
+
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return np.zeros(mask.shape, bool)
+    keep = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    out = lab == keep
+    if hole_px > 0:
+        out = remove_small_holes(out, max_size=hole_px)
+    return out

@@ -1,0 +1,178 @@
+"""Synthetic datasets: a spec (``datasets_synthetic/NAME.yaml``) rendered into a dataset folder.
+
+The subject is the Anny body, posed and dressed with a colour per body region,
+lit by one directional light plus ambient, over a procedural background; the
+plate of each view is the same background with its own sensor noise. All
+randomness comes from the spec's seed, so a spec renders to the same bytes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from avatar_steps import body as body_mod
+from avatar_steps.cameras import Camera, turntable_cameras
+from avatar_steps.errors import require
+
+# Colour groups: a clothing key may name a group or a single body part.
+CLOTHING_GROUPS = {
+    "skin": ("head", "neck", "l_forearm", "r_forearm", "l_hand", "r_hand"),
+    "top": ("torso", "l_upperarm", "r_upperarm"),
+    "bottom": ("l_thigh", "r_thigh", "l_shin", "r_shin"),
+    "shoes": ("l_foot", "r_foot"),
+}
+DEFAULT_CLOTHING = {"skin": [214, 170, 140], "top": [40, 90, 170], "bottom": [60, 60, 70], "shoes": [30, 25, 20]}
+SHAPE_KEYS = ("gender", "age", "muscle", "weight", "height", "proportions")
+
+
+@dataclass
+class Spec:
+    name: str
+    seed: int
+    shape: list
+    pose: dict
+    yaw_deg: float
+    clothing: dict
+    texture: float
+    cameras: list
+    background: dict
+    noise_sigma: float
+    light_dir: tuple
+    ambient: float
+
+
+def parse_spec(data: dict, path) -> Spec:
+    """Validate a spec (``workflow/schemas/synthetic.schema.yaml``) and fill defaults."""
+    from avatar_steps.io import validate
+
+    validate(data, "synthetic.schema.yaml", path)
+    subj = data.get("subject", {})
+    shp = subj.get("shape", {})
+    shape = [float(shp.get(k, 0.5)) for k in SHAPE_KEYS]
+    names = set(body_mod._rig()[0]) if subj.get("pose") else set()
+    for bone in subj.get("pose", {}):
+        require(bone in names, path, f"subject.pose.{bone}", "a MakeHuman bone name of the Anny rig (e.g. upperarm01.L)")
+    clothing = dict(DEFAULT_CLOTHING)
+    clothing.update(subj.get("clothing", {}))
+    cam = data["cameras"]
+    img = data["image"]
+    if "angles_deg" in cam:
+        angles = list(cam["angles_deg"])
+    else:
+        n = cam["count"]
+        angles = [cam.get("start_deg", 0.0) + i * 360.0 / n for i in range(n)]
+    pp = cam.get("principal_point")
+    cams = turntable_cameras(
+        angles, cam["distance_m"], cam["height_m"], cam.get("target_height_m", 0.85),
+        img["width"], img["height"], cam["focal_px"], principal_point=pp,
+    )
+    light = data.get("lighting", {})
+    return Spec(
+        name=data["name"], seed=int(data.get("seed", 0)), shape=shape, pose=dict(subj.get("pose", {})),
+        yaw_deg=float(subj.get("yaw_deg", 0.0)), clothing=clothing, texture=float(subj.get("texture", 0.04)),
+        cameras=cams, background=dict(data.get("background", {"kind": "gradient"})),
+        noise_sigma=float(data.get("noise", {}).get("sigma", 1.5)),
+        light_dir=tuple(light.get("direction", (0.3, 0.8, 0.5))), ambient=float(light.get("ambient", 0.35)),
+    )
+
+
+def vertex_colors(parts: np.ndarray, clothing: dict, texture: float, rng: np.random.Generator) -> np.ndarray:
+    """Per-vertex RGB in 0..1 from the clothing colours, with a little seeded texture."""
+    table = np.zeros((len(body_mod.PARTS), 3))
+    for key, rgb in clothing.items():
+        if key in CLOTHING_GROUPS:
+            for part in CLOTHING_GROUPS[key]:
+                table[body_mod.PARTS.index(part)] = rgb
+    for key, rgb in clothing.items():  # single parts override their group
+        if key in body_mod.PARTS:
+            table[body_mod.PARTS.index(key)] = rgb
+    c = table[parts] / 255.0
+    c = c * (1.0 + texture * rng.standard_normal((len(parts), 1)))
+    return np.clip(c, 0, 1)
+
+
+def background_image(cam: Camera, bg: dict, rng: np.random.Generator) -> np.ndarray:
+    """A procedural background (H, W, 3) float 0..1 for one view.
+
+    ``uniform``: one colour; ``gradient``: top to bottom between two colours;
+    ``texture``: smooth seeded noise between the two colours (a cluttered scene).
+    """
+    import cv2
+
+    h, w = cam.height, cam.width
+    c1 = np.asarray(bg.get("color", [90, 100, 110]), float) / 255.0
+    c2 = np.asarray(bg.get("color2", [150, 155, 160]), float) / 255.0
+    kind = bg.get("kind", "gradient")
+    if kind == "uniform":
+        return np.broadcast_to(c1, (h, w, 3)).copy()
+    if kind == "gradient":
+        a = np.linspace(0, 1, h)[:, None, None]
+        return np.broadcast_to(c1 * (1 - a) + c2 * a, (h, w, 3)).copy()
+    # texture: a few octaves of upsampled noise
+    acc = np.zeros((h, w), np.float32)
+    for octave, amp in ((8, 0.5), (24, 0.3), (64, 0.2)):
+        small = rng.random((max(2, h * octave // max(h, w)), max(2, w * octave // max(h, w)))).astype(np.float32)
+        acc += amp * cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+    a = np.clip(acc, 0, 1)[..., None]
+    return c1 * (1 - a) + c2 * a
+
+
+@dataclass
+class RenderedDataset:
+    cameras: list
+    images: list
+    backgrounds: list
+    masks: list
+    body: body_mod.Body
+    colors: np.ndarray
+
+
+def render_spec(spec: Spec) -> RenderedDataset:
+    """Render every view of a spec: images, plates and true silhouettes (pure; no files)."""
+    from avatar_steps.render import MeshRenderer
+
+    rng = np.random.default_rng(spec.seed)
+    b = body_mod.make_body(spec.shape, spec.pose, spec.yaw_deg)
+    colors = vertex_colors(b.parts, spec.clothing, spec.texture, rng)
+    r = MeshRenderer(b.vertices, b.faces, colors, b.parts)
+    images, plates, masks = [], [], []
+    for cam in spec.cameras:
+        out = r.render(cam, light_dir=spec.light_dir, ambient=spec.ambient)
+        bg = background_image(cam, spec.background, rng)
+        fg = out.rgb.astype(np.float64) / 255.0
+        img = np.where(out.mask[..., None], fg, bg)
+        img = img * 255.0 + spec.noise_sigma * rng.standard_normal(img.shape)
+        plate = bg * 255.0 + spec.noise_sigma * rng.standard_normal(bg.shape)
+        images.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+        plates.append(np.clip(np.rint(plate), 0, 255).astype(np.uint8))
+        masks.append(out.mask)
+    r.release()
+    return RenderedDataset(spec.cameras, images, plates, masks, b, colors)
+
+
+def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) -> None:
+    """Write a rendered dataset folder (CONVENTIONS.md), atomically as a whole."""
+    from avatar_steps import io
+
+    out = Path(out)
+    with io.atomic_path(out) as tmp:
+        tmp.mkdir(parents=True)
+        ids = [c.id for c in ds.cameras]
+        meta = {"name": spec.name, "kind": "synthetic", "views": ids,
+                "notes": f"rendered by avatar_steps from {spec_path or 'a spec'} (seed {spec.seed})"}
+        import yaml
+
+        (tmp / "dataset.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+        io.write_cameras(tmp / "cameras.json", ds.cameras)
+        for c, img, plate, m in zip(ds.cameras, ds.images, ds.backgrounds, ds.masks):
+            io.write_png(tmp / "images" / f"{c.id}.png", img)
+            io.write_png(tmp / "backgrounds" / f"{c.id}.png", plate)
+            io.write_mask(tmp / "gt" / "masks" / f"{c.id}.png", m)
+        io.write_ply(tmp / "gt" / "mesh.ply", ds.body.vertices, ds.body.faces,
+                     colors=np.rint(ds.colors * 255).astype(np.uint8))
+        io.write_json(tmp / "gt" / "joints.json", {"joints": ds.body.joints})
+        io.write_json(tmp / "gt" / "parts.json", {"parts": list(body_mod.PARTS), "labels": ds.body.parts})
+        io.write_cameras(tmp / "gt" / "cameras.json", ds.cameras)

@@ -1,0 +1,99 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: synthetic dataset spec (datasets_synthetic/NAME.yaml)
+type: object
+additionalProperties: false
+required: [name, cameras, image]
+$defs:
+  rgb:
+    type: array
+    items: {type: number, minimum: 0, maximum: 255}
+    minItems: 3
+    maxItems: 3
+  unit: {type: number, minimum: 0, maximum: 1}
+properties:
+  name: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+  description: {type: string}
+  seed: {type: integer, minimum: 0}
+  subject:
+    type: object
+    additionalProperties: false
+    properties:
+      shape:
+        type: object
+        additionalProperties: false
+        description: Anny phenotype, each 0..1 (0.5 by default)
+        properties:
+          gender: {$ref: "#/$defs/unit"}
+          age: {$ref: "#/$defs/unit"}
+          muscle: {$ref: "#/$defs/unit"}
+          weight: {$ref: "#/$defs/unit"}
+          height: {$ref: "#/$defs/unit"}
+          proportions: {$ref: "#/$defs/unit"}
+      pose:
+        type: object
+        description: MakeHuman bone name -> rotation vector in degrees, world axes (Y up, subject facing +Z), parents first
+        additionalProperties:
+          type: array
+          items: {type: number}
+          minItems: 3
+          maxItems: 3
+      yaw_deg: {type: number}
+      clothing:
+        type: object
+        description: RGB 0..255 per group (skin, top, bottom, shoes) or per body part
+        additionalProperties: false
+        patternProperties:
+          "^(skin|top|bottom|shoes|head|neck|torso|[lr]_(upperarm|forearm|hand|thigh|shin|foot))$": {$ref: "#/$defs/rgb"}
+      texture: {type: number, minimum: 0, maximum: 1}
+  cameras:
+    type: object
+    additionalProperties: false
+    required: [distance_m, height_m, focal_px]
+    properties:
+      count: {type: integer, minimum: 1, maximum: 64}
+      start_deg: {type: number}
+      angles_deg:
+        type: array
+        items: {type: number}
+        minItems: 1
+      distance_m: {type: number, exclusiveMinimum: 0}
+      height_m: {type: number}
+      target_height_m: {type: number}
+      focal_px: {type: number, exclusiveMinimum: 0}
+      principal_point:
+        type: array
+        items: {type: number}
+        minItems: 2
+        maxItems: 2
+    oneOf:
+      - required: [count]
+      - required: [angles_deg]
+  image:
+    type: object
+    additionalProperties: false
+    required: [width, height]
+    properties:
+      width: {type: integer, minimum: 16, maximum: 4096}
+      height: {type: integer, minimum: 16, maximum: 4096}
+  background:
+    type: object
+    additionalProperties: false
+    properties:
+      kind: {enum: [uniform, gradient, texture]}
+      color: {$ref: "#/$defs/rgb"}
+      color2: {$ref: "#/$defs/rgb"}
+  noise:
+    type: object
+    additionalProperties: false
+    properties:
+      sigma: {type: number, minimum: 0, maximum: 50}
+  lighting:
+    type: object
+    additionalProperties: false
+    properties:
+      direction:
+        type: array
+        items: {type: number}
+        minItems: 3
+        maxItems: 3
+      ambient: {$ref: "#/$defs/unit"}

@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# Idempotent setup: system libraries, .venv with pinned packages, the Anny body data.
+# Fast when done already: each step checks a stamp or the thing itself first.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+VENV=.venv
+PY=${PYTHON:-python3}
+
+# 1. System libraries: Open3D needs libusb; moderngl renders headless through EGL with Mesa's llvmpipe.
+need=()
+for pkg in libusb-1.0-0 libegl1 libegl-mesa0 libgl1-mesa-dri libgomp1; do
+  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
+done
+if [ ${#need[@]} -gt 0 ]; then
+  echo "setup: installing system packages: ${need[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need[@]}" >/dev/null
+fi
+
+# 2. The virtual environment with pinned packages (reinstalled when requirements.txt changes).
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "setup: creating $VENV"
+  "$PY" -m venv "$VENV"
+fi
+stamp="$VENV/.requirements.sha"
+want=$(sha256sum requirements.txt | cut -d' ' -f1)
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  echo "setup: installing Python packages (requirements.txt)"
+  "$VENV/bin/pip" install -q --disable-pip-version-check -r requirements.txt 2>&1 | grep -v "^WARNING: Location" || true
+  "$VENV/bin/python" -c "import numpy, cv2, open3d, moderngl, trimesh, snakemake, body_models" 
+  echo "$want" > "$stamp"
+fi
+
+# The package itself runs from this checkout: a .pth file puts the repository on the path.
+site=$("$VENV/bin/python" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
+[ -f "$site/avatar_steps.pth" ] && [ "$(cat "$site/avatar_steps.pth")" = "$PWD" ] || echo "$PWD" > "$site/avatar_steps.pth"
+
+# 3. The Anny body's MakeHuman data (CC0), taken from the anny wheel without its code:
+#    anny's own code needs torch, which this project does not use. Only data/ is extracted.
+ANNY_DIR="$VENV/share/anny"
+if [ ! -f "$ANNY_DIR/.complete" ]; then
+  echo "setup: extracting the Anny body data into $ANNY_DIR"
+  tmp=$(mktemp -d)
+  "$VENV/bin/pip" download -q --disable-pip-version-check --no-deps anny==0.6.2 -d "$tmp" 2>&1 | grep -v "^WARNING: Location" || true
+  "$VENV/bin/python" workflow/scripts/extract_anny_data.py "$tmp"/anny-0.6.2-py3-none-any.whl "$ANNY_DIR"
+  rm -rf "$tmp"
+  touch "$ANNY_DIR/.complete"
+fi
