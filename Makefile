@@ -1,0 +1,25 @@
+# Two commands on a fresh machine: `make reproduce` and `make test`.
+VENV := .venv
+PY := $(VENV)/bin/python
+CORES ?= 2
+CONFIG ?= config/config.yaml
+
+.PHONY: setup reproduce test test-fast bench clean
+
+setup:
+	@bash workflow/scripts/setup.sh
+
+reproduce: setup
+	$(VENV)/bin/snakemake --cores $(CORES) --configfile $(CONFIG) --workflow-profile workflow/profiles/default
+
+test: setup
+	$(PY) -m pytest -q tests
+
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow" tests
+
+bench: setup
+	$(PY) benchmarks/bench_hull.py
+
+clean:
+	rm -rf results .snakemake

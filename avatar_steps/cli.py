@@ -1,0 +1,275 @@
+"""Command line: ``python -m avatar_steps SUBCOMMAND``; one subcommand per stage.
+
+Every subcommand reads and validates all of its input before it writes
+anything, writes each output atomically, and reports bad input as one line on
+stderr (file, field, expectation) with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from avatar_steps import io
+from avatar_steps.errors import InputError, require
+
+MAX_RESOLUTION = 1024
+
+
+# ---------------------------------------------------------------- stage runners
+def cmd_render(args) -> None:
+    """Render a synthetic dataset from its spec."""
+    from avatar_steps import synthetic
+
+    spec_path = Path(args.spec)
+    spec = synthetic.parse_spec(io.read_yaml(spec_path), spec_path)
+    t = time.perf_counter()
+    ds = synthetic.render_spec(spec)
+    synthetic.write_dataset(ds, spec, Path(args.out), spec_path)
+    _info(f"rendered {len(ds.cameras)} views of {spec.name} into {args.out} in {time.perf_counter() - t:.2f} s")
+
+
+def load_views(dataset: io.Dataset, views: int | None):
+    """The dataset's cameras with their images and plates (checked), ``views`` taken evenly."""
+    cams = dataset.cameras()
+    idx = io.select_views(len(cams), views)
+    return [cams[i] for i in idx]
+
+
+def segment_views(dataset: io.Dataset, cams, params):
+    """Silhouettes of the given views: the given masks when present, else background subtraction."""
+    from avatar_steps import silhouette
+
+    masks = []
+    for c in cams:
+        size = (c.width, c.height)
+        mp = dataset.mask_path(c.id)
+        if mp is not None:
+            m = io.read_mask(mp, size, field="mask")
+            src = mp
+        else:
+            ip = dataset.image_path(c.id)
+            img = io.read_image(ip, size, field="image")
+            bp = dataset.background_path(c.id)
+            require(bp is not None, dataset.root / "backgrounds" / f"{c.id}.png", "background",
+                    f"a background plate for view '{c.id}' (or a given mask in masks/)")
+            plate = io.read_image(bp, size, field="background")
+            m = silhouette.segment(img, plate, params)
+            src = ip
+        require(bool(m.any()), src, "silhouette",
+                "a subject in view (the silhouette is empty: check the plate or the segment threshold)")
+        masks.append(m)
+    return masks
+
+
+def _segment_params(args):
+    from avatar_steps.silhouette import SegmentParams
+
+    p = SegmentParams()
+    if getattr(args, "threshold", None) is not None:
+        p = SegmentParams(threshold=args.threshold, lightness_weight=p.lightness_weight)
+    return p
+
+
+def cmd_segment(args) -> None:
+    """Silhouettes of every view of a dataset: OUT/masks/<id>.png, OUT/cameras.json, OUT/segment.json."""
+    ds = io.Dataset(args.dataset)
+    t = time.perf_counter()
+    cams = load_views(ds, None)
+    masks = segment_views(ds, cams, _segment_params(args))
+    elapsed = time.perf_counter() - t
+    out = Path(args.out)
+    _write_masks(out / "masks", cams, masks)
+    io.write_cameras(out / "cameras.json", cams)
+    io.write_json(out / "segment.json", {"dataset": str(ds.root), "timings_s": {"segment": elapsed},
+                                         "foreground_px": {c.id: int(m.sum()) for c, m in zip(cams, masks)}})
+    _info(f"segmented {len(cams)} views of {ds.name} in {elapsed:.2f} s")
+
+
+def _write_masks(folder: Path, cams, masks) -> None:
+    with io.atomic_path(folder) as tmp:
+        tmp.mkdir(parents=True)
+        for c, m in zip(cams, masks):
+            io.write_mask(tmp / f"{c.id}.png", m)
+
+
+def _check_resolution(n: int) -> None:
+    if not 8 <= n <= MAX_RESOLUTION:
+        raise InputError("(command line)", "--resolution", f"an integer from 8 to {MAX_RESOLUTION} (got {n})")
+
+
+def cmd_hull(args) -> None:
+    """Visual hull from a segment folder (masks/ + cameras.json): hull.npz, hull_mesh.ply."""
+    from avatar_steps import hull
+
+    _check_resolution(args.resolution)
+    seg = Path(args.silhouettes)
+    cams_all = io.read_cameras(seg / "cameras.json")
+    idx = io.select_views(len(cams_all), args.views)
+    cams = [cams_all[i] for i in idx]
+    masks = [io.read_mask(seg / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
+    for c, m in zip(cams, masks):
+        require(bool(m.any()), seg / "masks" / f"{c.id}.png", "silhouette", "a non-empty silhouette")
+    prior = {}
+    if (seg / "segment.json").is_file():
+        prior = io.read_json(seg / "segment.json").get("timings_s", {})
+    t = time.perf_counter()
+    h = _carve(hull, cams, masks, args)
+    elapsed = time.perf_counter() - t
+    _write_run(Path(args.out), cams, masks, h, {**prior, "visual_hull": elapsed}, args)
+    _info(f"hull {h.grid.shape} from {len(cams)} views: {int(h.occupancy.sum())} voxels in {elapsed:.3f} s")
+
+
+def _carve(hull, cams, masks, args):
+    try:
+        return hull.visual_hull(cams, masks, args.resolution, backend=args.backend, conservative=args.conservative)
+    except ValueError as e:
+        raise InputError("(silhouettes and cameras)", "visual_hull", str(e)) from None
+
+
+def _write_run(out: Path, cams, masks, h, timings, args) -> None:
+    from avatar_steps import hull
+
+    out.mkdir(parents=True, exist_ok=True)
+    _write_masks(out / "masks", cams, masks)
+    io.write_cameras(out / "cameras.json", cams)
+    io.write_hull(out / "hull.npz", h.occupancy, h.grid.origin, h.grid.voxel_size,
+                  backend=np.array(args.backend), conservative=np.array(bool(args.conservative)))
+    v, f = hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
+    io.write_ply(out / "hull_mesh.ply", v, f)
+    io.write_json(out / "timings.json", {"timings_s": timings})
+
+
+def cmd_evaluate(args) -> None:
+    """metrics.json of a run folder against the dataset's gt/ (timings only when there is none)."""
+    run = Path(args.run)
+    ds = io.Dataset(args.dataset)
+    occ, origin, vs = io.read_hull(run / "hull.npz")
+    timings = io.read_json(run / "timings.json").get("timings_s", {}) if (run / "timings.json").is_file() else {}
+    t = time.perf_counter()
+    metrics = evaluate_run(ds, occ, origin, vs)
+    timings["evaluate"] = time.perf_counter() - t
+    metrics["timings_s"] = timings
+    metrics["views"] = len(io.read_cameras(run / "cameras.json"))
+    metrics["resolution"] = args.resolution if args.resolution else None
+    io.write_json(args.out or run / "metrics.json", metrics)
+    _info(_summary(metrics))
+
+
+def evaluate_run(ds: io.Dataset, occ, origin, vs) -> dict:
+    from avatar_steps import evaluate
+    from avatar_steps.hull import Grid
+
+    gt_mesh = ds.root / "gt" / "mesh.ply"
+    if not gt_mesh.is_file():
+        return {}
+    import trimesh
+
+    m = trimesh.load(gt_mesh, process=False)
+    grid = Grid(np.asarray(origin), float(vs), occ.shape)
+    truth = evaluate.voxelize_mesh(m.vertices, m.faces, grid)
+    return evaluate.hull_scores(occ, truth)
+
+
+def _summary(m: dict) -> str:
+    keys = [k for k in ("hull_iou", "hull_gt_covered") if k in m]
+    return "metrics: " + ", ".join(f"{k}={m[k]:.4f}" for k in keys) if keys else "metrics: no ground truth"
+
+
+def cmd_reconstruct(args) -> None:
+    """The whole pipeline so far in one process: masks, hull, metrics into OUT."""
+    from avatar_steps import hull
+
+    _check_resolution(args.resolution)
+    ds = io.Dataset(args.dataset)
+    timings = {}
+    t = time.perf_counter()
+    cams = load_views(ds, args.views)
+    masks = segment_views(ds, cams, _segment_params(args))
+    timings["segment"] = time.perf_counter() - t
+    t = time.perf_counter()
+    h = _carve(hull, cams, masks, args)
+    timings["visual_hull"] = time.perf_counter() - t
+    out = Path(args.out)
+    _write_run(out, cams, masks, h, timings, args)
+    t = time.perf_counter()
+    metrics = evaluate_run(ds, h.occupancy, h.grid.origin, h.grid.voxel_size)
+    timings["evaluate"] = time.perf_counter() - t
+    metrics.update({"timings_s": timings, "views": len(cams), "resolution": args.resolution})
+    io.write_json(out / "metrics.json", metrics)
+    _info(f"{ds.name}: {len(cams)} views, {args.resolution}^3 -> {out}; " + _summary(metrics))
+
+
+def cmd_validate_config(args) -> None:
+    """Check a workflow config against workflow/schemas/config.schema.yaml."""
+    data = io.read_yaml(args.config)
+    io.validate(data, "config.schema.yaml", args.config)
+    _info(f"{args.config}: valid")
+
+
+# ---------------------------------------------------------------- parser
+def _info(msg: str) -> None:
+    print(msg, file=sys.stderr)
+
+
+def _add_hull_args(p):
+    p.add_argument("--resolution", type=int, default=128, help="voxels along the box's longest side (8..1024)")
+    p.add_argument("--views", type=int, default=None, help="use K views taken evenly (default: all)")
+    p.add_argument("--backend", choices=["cpu", "gl"], default="cpu", help="plane-sweep backend")
+    p.add_argument("--conservative", action="store_true", help="test whole voxel footprints (hull contains the subject)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m avatar_steps", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("render", help="render a synthetic dataset from a spec")
+    p.add_argument("spec")
+    p.add_argument("out")
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("segment", help="silhouettes of every view by background subtraction")
+    p.add_argument("dataset")
+    p.add_argument("out")
+    p.add_argument("--threshold", type=float, default=None, help="colour difference threshold (Lab units)")
+    p.set_defaults(func=cmd_segment)
+
+    p = sub.add_parser("hull", help="visual hull by the plane sweep")
+    p.add_argument("silhouettes", help="a segment folder: masks/ and cameras.json")
+    p.add_argument("out", help="the run folder to write")
+    _add_hull_args(p)
+    p.set_defaults(func=cmd_hull)
+
+    p = sub.add_parser("evaluate", help="metrics.json of a run folder against gt/")
+    p.add_argument("dataset")
+    p.add_argument("run")
+    p.add_argument("--out", default=None)
+    p.add_argument("--resolution", type=int, default=None)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("reconstruct", help="the whole pipeline in one process")
+    p.add_argument("dataset")
+    p.add_argument("out")
+    _add_hull_args(p)
+    p.add_argument("--threshold", type=float, default=None)
+    p.set_defaults(func=cmd_reconstruct)
+
+    p = sub.add_parser("validate-config", help="check a workflow config against its schema")
+    p.add_argument("config")
+    p.set_defaults(func=cmd_validate_config)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0

@@ -1,0 +1,15 @@
+# Default workflow config (`make reproduce`): the paper's synthetic set, the foundation stages.
+# Validated against workflow/schemas/config.schema.yaml.
+datasets:
+  - name: wolf
+    spec: datasets_synthetic/wolf.yaml      # rendered into results/datasets/wolf
+  # - name: mine
+  #   path: /data/captures/mine            # a dataset folder anywhere (CONVENTIONS.md)
+views: [8, 4]          # view counts, taken evenly from each dataset's views
+resolutions: [64, 128] # voxels along the longest side of the silhouettes' box
+hull:
+  backend: cpu         # cpu (OpenCV plane sweep) or gl (moderngl plane sweep)
+  conservative: false  # true: whole-footprint test; the hull contains the subject
+segment:
+  threshold: 12.0      # colour difference (CIELAB units, lightness half-weighted)
+results: results

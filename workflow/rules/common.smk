@@ -1,0 +1,42 @@
+# Paths and targets. Outputs: {results}/{dataset}/v{views}_r{resolution}/ (CONVENTIONS.md).
+import os
+import sys
+
+RESULTS = config.get("results", "results")
+# The interpreter running Snakemake (the project's .venv) runs every stage.
+PY = f"{sys.executable} -m avatar_steps"
+DATASETS = {d["name"]: d for d in config["datasets"]}
+
+
+wildcard_constraints:
+    dataset="[A-Za-z0-9_-]+",
+    views=r"\d+",
+    resolution=r"\d+",
+
+
+def dataset_dir(name):
+    """A rendered synthetic set lives under results/datasets; a given one where it is."""
+    d = DATASETS[name]
+    return d["path"] if "path" in d else f"{RESULTS}/datasets/{name}"
+
+
+def dataset_input(wildcards):
+    return dataset_dir(wildcards.dataset)
+
+
+def run_dir(dataset="{dataset}", views="{views}", resolution="{resolution}"):
+    return f"{RESULTS}/{dataset}/v{views}_r{resolution}"
+
+
+def all_targets():
+    return [
+        f"{run_dir(d, v, r)}/metrics.json"
+        for d in DATASETS
+        for v in config["views"]
+        for r in config["resolutions"]
+    ]
+
+
+HULL = config.get("hull", {})
+HULL_FLAGS = f"--backend {HULL.get('backend', 'cpu')}" + (" --conservative" if HULL.get("conservative") else "")
+SEGMENT_THRESHOLD = config.get("segment", {}).get("threshold", 12.0)

@@ -1,0 +1,29 @@
+# Stage 9: evaluation against gt/ with Open3D; metrics.json per run.
+
+
+rule evaluate:
+    input:
+        dataset=dataset_input,
+        hull=rules.visual_hull.output.hull,
+        cameras=rules.visual_hull.output.cameras,
+        timings=rules.visual_hull.output.timings,
+    output:
+        metrics=report(
+            f"{run_dir()}/metrics.json",
+            caption="../report/metrics.rst",
+            category="Metrics",
+            subcategory="{dataset}",
+            labels={"views": "{views}", "resolution": "{resolution}"},
+        ),
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+    log:
+        f"{RESULTS}/logs/evaluate/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/evaluate/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=lambda wc: 1000 + int(wc.resolution) ** 3 * 16 // 2**20,
+        runtime=10,
+    shell:
+        "{PY} evaluate {input.dataset} {params.run} --resolution {wildcards.resolution} 2> {log}"

@@ -1,0 +1,50 @@
+# Stages 2 and 3: silhouettes by background subtraction, the visual hull by the plane sweep.
+
+
+rule segment:
+    input:
+        dataset=dataset_input,
+    output:
+        masks=directory(f"{RESULTS}/{{dataset}}/silhouettes/masks"),
+        cameras=f"{RESULTS}/{{dataset}}/silhouettes/cameras.json",
+        info=f"{RESULTS}/{{dataset}}/silhouettes/segment.json",
+    params:
+        out=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
+        threshold=SEGMENT_THRESHOLD,
+    log:
+        f"{RESULTS}/logs/segment/{{dataset}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/segment/{{dataset}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    shell:
+        "{PY} segment {input.dataset} {params.out} --threshold {params.threshold} 2> {log}"
+
+
+rule visual_hull:
+    input:
+        masks=rules.segment.output.masks,
+        cameras=rules.segment.output.cameras,
+    output:
+        hull=f"{run_dir()}/hull.npz",
+        mesh=f"{run_dir()}/hull_mesh.ply",
+        masks=directory(f"{run_dir()}/masks"),
+        cameras=f"{run_dir()}/cameras.json",
+        timings=f"{run_dir()}/timings.json",
+    params:
+        silhouettes=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
+        out=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        flags=HULL_FLAGS,
+    log:
+        f"{RESULTS}/logs/visual_hull/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/visual_hull/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 2
+    resources:
+        mem_mb=lambda wc: 500 + int(wc.resolution) ** 3 * 4 // 2**20,
+        runtime=10,
+    shell:
+        "{PY} hull {params.silhouettes} {params.out} --resolution {wildcards.resolution} "
+        "--views {wildcards.views} {params.flags} 2> {log}"

@@ -1,0 +1,42 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: workflow config (config/*.yaml)
+type: object
+additionalProperties: false
+required: [datasets, views, resolutions]
+properties:
+  datasets:
+    type: array
+    minItems: 1
+    items:
+      type: object
+      additionalProperties: false
+      required: [name]
+      properties:
+        name: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+        spec: {type: string, description: a synthetic spec (datasets_synthetic/NAME.yaml)}
+        path: {type: string, description: a dataset folder}
+      oneOf:
+        - required: [spec]
+        - required: [path]
+  views:
+    type: array
+    minItems: 1
+    items: {type: integer, minimum: 1, maximum: 256}
+  resolutions:
+    type: array
+    minItems: 1
+    items: {type: integer, minimum: 8, maximum: 1024}
+  hull:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      backend: {enum: [cpu, gl], default: cpu}
+      conservative: {type: boolean, default: false}
+  segment:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      threshold: {type: number, exclusiveMinimum: 0, default: 12.0}
+  results: {type: string, default: results}
