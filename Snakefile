@@ -7,6 +7,10 @@ min_version("9.0")
 configfile: "config/config.yaml"
 
 
+# One clear line for a bad config first (our validator), then Snakemake's, which fills defaults.
+from avatar_steps.io import validate as check_config
+
+check_config(config, "config.schema.yaml", "workflow config (config/*.yaml and --configfile)")
 validate(config, "workflow/schemas/config.schema.yaml")
 
 

@@ -126,6 +126,9 @@ def validate(data, schema_name: str, file) -> None:
             missing = [r for r in e.validator_value if r not in e.instance]
             name = missing[0] if missing else "?"
             raise InputError(file, f"{field}.{name}" if field != "(top level)" else name, "required field is missing")
+        if e.validator == "oneOf" and all("required" in alt for alt in e.validator_value):
+            alts = " or ".join("+".join(alt["required"]) for alt in e.validator_value)
+            raise InputError(file, field, f"exactly one of: {alts}")
         raise InputError(file, field, _short(e.message))
 
 

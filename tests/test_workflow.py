@@ -1,0 +1,52 @@
+"""Snakemake itself runs the workflow: render, segment, hull and evaluate, cached."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import REPO, WOLF_SPEC
+
+SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
+
+
+def _snakemake(cfg, *extra):
+    return subprocess.run([SNAKEMAKE, "--cores", "2", "--configfile", str(cfg), "--directory", str(REPO), *extra],
+                          capture_output=True, text=True, cwd=REPO)
+
+
+@pytest.mark.slow
+def test_workflow_runs_and_caches(tmp_path):
+    cfg = tmp_path / "config.yaml"
+    res = tmp_path / "results"
+    cfg.write_text(yaml.safe_dump({
+        "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
+        "views": [4, 8], "resolutions": [32], "results": str(res),
+    }))
+    p = _snakemake(cfg)
+    assert p.returncode == 0, p.stderr[-3000:]
+    metrics = {v: json.loads((res / "wolf" / f"v{v}_r32" / "metrics.json").read_text()) for v in (4, 8)}
+    # More views carve a tighter hull (the visual hull shrinks monotonically with views).
+    assert metrics[8]["hull_voxels"] < metrics[4]["hull_voxels"]
+    assert metrics[8]["hull_iou"] > 0.6
+    for v in (4, 8):
+        run = res / "wolf" / f"v{v}_r32"
+        assert len(list((run / "masks").glob("*.png"))) == v
+        assert (res / "logs" / "visual_hull" / f"wolf_v{v}_r32.log").is_file()
+        assert (res / "benchmarks" / "visual_hull" / f"wolf_v{v}_r32.tsv").is_file()
+    # Everything is cached: a second run has nothing to do.
+    q = _snakemake(cfg, "--dry-run")
+    assert q.returncode == 0
+    assert "Nothing to be done" in q.stdout + q.stderr
+
+
+def test_config_schema_rejects_bad_config(tmp_path):
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text(yaml.safe_dump({"datasets": [{"name": "wolf"}], "views": [4], "resolutions": [32]}))
+    p = _snakemake(cfg, "--dry-run")
+    assert p.returncode != 0
+    out = p.stdout + p.stderr
+    assert "datasets[0]" in out and "required" in out, out[-2000:]
