@@ -49,4 +49,4 @@ def test_config_schema_rejects_bad_config(tmp_path):
     p = _snakemake(cfg, "--dry-run")
     assert p.returncode != 0
     out = p.stdout + p.stderr
-    assert "datasets[0]" in out and "required" in out, out[-2000:]
+    assert "datasets[0]: exactly one of: spec or path" in out, out[-2000:]
