@@ -130,28 +130,64 @@ def carve_cpu(cameras: list[Camera], masks: list[np.ndarray], grid: Grid) -> np.
 
     cameras, masks = _undistorted(cameras, masks)
     nx, ny, nz = grid.shape
-    n = len(cameras)
     count = np.zeros((nx, ny, nz), np.uint8)
-    m8 = [np.ascontiguousarray(m, dtype=np.uint8) for m in masks]
+    order = _sweep_order(cameras)
+    cameras = [cameras[v] for v in order]
+    m8 = [np.ascontiguousarray(masks[v], dtype=np.uint8) for v in order]
+    # All plane homographies at once: H[j, v] maps plane pixel (a, b, 1) of plane j to view v.
+    P = np.stack([c.P for c in cameras])
+    A = np.stack([plane_matrix(grid, j) for j in range(ny)])
+    H = np.einsum("vik,jkl->jvil", P, A)
+    # The warps are small: OpenCV's own worker threads cost more than they give here.
+    saved = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        _sweep_planes(range(ny), H, m8, count)
+    finally:
+        cv2.setNumThreads(saved)
+    return count
+
+
+def _sweep_order(cameras) -> list[int]:
+    """Views in sweep order: the first, then the one seeing it most side-on, then the rest.
+
+    Two near-orthogonal views shrink a plane's live region the most, so the
+    remaining views are warped over a small rectangle. The count is the same
+    in any order.
+    """
+    axes = np.stack([c.R[2] for c in cameras])
+    if len(cameras) < 3:
+        return list(range(len(cameras)))
+    side = int(np.argmin(np.abs(axes @ axes[0])))
+    return [0, side] + [v for v in range(1, len(cameras)) if v != side]
+
+
+def _sweep_planes(planes, H, m8, count) -> None:
+    import cv2
+
+    nx, _, nz = count.shape
+    n = len(m8)
     flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
-    for j in range(ny):
-        A = plane_matrix(grid, j)
+    for j in planes:
         r0, c0, h, w = 0, 0, nx, nz  # region of interest on the plane: rows = x index, cols = z index
         acc = np.zeros((h, w), np.uint8)
-        for v, cam in enumerate(cameras):
-            T = np.array([[1.0, 0, c0], [0, 1.0, r0], [0, 0, 1.0]])
-            acc += cv2.warpPerspective(m8[v], cam.plane_homography(A) @ T, (w, h), flags=flags, borderValue=0)
+        for v in range(n):
+            Hv = H[j, v]
+            if r0 or c0:
+                Hv = Hv.copy()
+                Hv[:, 2] += Hv[:, 0] * c0 + Hv[:, 1] * r0
+            cv2.add(acc, cv2.warpPerspective(m8[v], Hv, (w, h), flags=flags, borderValue=0), dst=acc)
             if v == n - 1:
                 break
-            bx, by, bw, bh = cv2.boundingRect((acc == v + 1).astype(np.uint8))
-            if bw == 0:
-                break
-            if (bx, by, bw, bh) != (0, 0, w, h):
-                count[r0:r0 + h, j, c0:c0 + w] = acc
-                acc = acc[by:by + bh, bx:bx + bw].copy()
-                r0, c0, h, w = r0 + by, c0 + bx, bh, bw
+            if v in (0, 1, 3):  # the live region shrinks most over the first views
+                bx, by, bw, bh = cv2.boundingRect((acc == v + 1).view(np.uint8))
+                if bw == 0:
+                    break
+                if (bx, by, bw, bh) != (0, 0, w, h):
+                    count[r0:r0 + h, j, c0:c0 + w] = acc
+                    acc = acc[by:by + bh, bx:bx + bw].copy()
+                    r0, c0, h, w = r0 + by, c0 + bx, bh, bw
         count[r0:r0 + h, j, c0:c0 + w] = acc
-    return count
 
 
 def _sat(mask: np.ndarray) -> np.ndarray:
@@ -327,9 +363,16 @@ def carve_gl(cameras: list[Camera], masks: list[np.ndarray], grid: Grid) -> np.n
 # ---------------------------------------------------------------- the stage
 def fill_holes(occupancy: np.ndarray) -> np.ndarray:
     """The paper's 3D hole filling: cavities not connected to the outside become inside."""
-    from scipy.ndimage import binary_fill_holes
+    from scipy.ndimage import label
 
-    return binary_fill_holes(occupancy)
+    # One labelling of the empty space (6-connected, as binary_fill_holes) instead of its
+    # iterated dilation: empty components that touch the box's border are outside.
+    lab, _ = label(~occupancy)
+    border = np.concatenate([lab[[0, -1]].ravel(), lab[:, [0, -1]].ravel(), lab[:, :, [0, -1]].ravel()])
+    outside = np.zeros(lab.max() + 1, bool)
+    outside[border] = True
+    outside[0] = False
+    return ~outside[lab]
 
 
 def visual_hull(
