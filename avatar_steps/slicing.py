@@ -97,7 +97,7 @@ class TrackParams:
     shape_ratio: float = 0.35     # |d alpha| <= shape_ratio * max(alpha) + shape_voxels * vs
     shape_voxels: float = 1.5
     min_area_m2: float = 4e-4     # blobs smaller than this and min_area_voxels * vs^2 are specks
-    min_area_voxels: float = 3.0
+    min_area_voxels: float = 0.99
 
 
 def track_blobs(sl: Slices, voxel_size: float, params: TrackParams = TrackParams()) -> Slices:
@@ -112,9 +112,18 @@ def track_blobs(sl: Slices, voxel_size: float, params: TrackParams = TrackParams
     n = len(sl)
     a = AXES[sl.axis]
     lab = np.moveaxis(sl.labels, a, 0)  # [slice, ...]
-    upper, lower = lab[1:], lab[:-1]
-    both = (upper > 0) & (lower > 0)
-    pairs = np.unique(upper[both].astype(np.int64) * (n + 1) + lower[both])
+    # Blobs of neighbouring slices touch when voxels of both are 26-neighbours (the in-plane
+    # 8-neighbourhood as well as straight above): a one-voxel-thin limb stepping sideways
+    # at a coarse resolution stays one part.
+    codes = []
+    pad = np.pad(lab, ((0, 0), (1, 1), (1, 1)))
+    upper = lab[1:]
+    for du in (-1, 0, 1):
+        for dv in (-1, 0, 1):
+            lower = pad[:-1, 1 + du:pad.shape[1] - 1 + du, 1 + dv:pad.shape[2] - 1 + dv]
+            both = (upper > 0) & (lower > 0)
+            codes.append(upper[both].astype(np.int64) * (n + 1) + lower[both])
+    pairs = np.unique(np.concatenate(codes))
     up = [[] for _ in range(n)]
     down = [[] for _ in range(n)]
     for code in pairs.tolist():
