@@ -20,6 +20,7 @@ report: "workflow/report/workflow.rst"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/datasets.smk"
 include: "workflow/rules/hull.smk"
+include: "workflow/rules/pose.smk"
 include: "workflow/rules/evaluate.smk"
 
 

@@ -145,14 +145,103 @@ def _write_run(out: Path, cams, masks, h, timings, args) -> None:
     io.write_json(out / "timings.json", {"timings_s": timings})
 
 
+def _load_hull_grid(run: Path):
+    from avatar_steps.hull import Grid
+
+    occ, origin, vs = io.read_hull(run / "hull.npz")
+    require(bool(occ.any()), run / "hull.npz", "occupancy", "a non-empty hull (no voxel is inside)")
+    return occ, Grid(origin, vs, occ.shape)
+
+
+def pose_stage(occ, grid):
+    """Slices, tracking and skeleton of a hull: (slices, extra slices, skeleton or SkeletonError, times)."""
+    from avatar_steps import skeleton, slicing
+
+    t = time.perf_counter()
+    sl = slicing.track_blobs(slicing.slice_volume(occ, grid), grid.voxel_size)
+    extra = slicing.reslice_discontinuities(occ, grid, sl)
+    t_slices = time.perf_counter() - t
+    t = time.perf_counter()
+    try:
+        sk = skeleton.fit_skeleton(occ, grid, sl)
+    except skeleton.SkeletonError as e:
+        sk = e
+    return sl, extra, sk, {"slice_moments": t_slices, "fit_skeleton": time.perf_counter() - t}
+
+
+def _skeleton_or_fail(sk, run: Path):
+    from avatar_steps.skeleton import SkeletonError
+
+    if isinstance(sk, SkeletonError):
+        raise InputError(run / "hull.npz", f"skeleton.{sk.part}", sk.expected + "; see slices.json for what was found")
+    return sk
+
+
+def cmd_slices(args) -> None:
+    """slices.json of a run folder: every blob of every slice, tracks and discontinuities."""
+    from avatar_steps import slicing
+
+    run = Path(args.run)
+    occ, grid = _load_hull_grid(run)
+    t = time.perf_counter()
+    sl = slicing.track_blobs(slicing.slice_volume(occ, grid), grid.voxel_size)
+    extra = slicing.reslice_discontinuities(occ, grid, sl)
+    data = slicing.slices_to_json(sl, extra)
+    data["elapsed_s"] = time.perf_counter() - t
+    io.write_json(run / "slices.json", data)
+    _info(f"{len(sl)} blobs in {len(set(sl.index.tolist()))} Y slices, {int(sl.track.max()) + 1} tracks, "
+          f"{sum(1 for e in sl.events if set(e) & {'split', 'merge', 'change'})} discontinuities")
+
+
+def cmd_skeleton(args) -> None:
+    """skeleton.json of a run folder (HAnim joints, 18 limbs, body-part boundaries)."""
+    from avatar_steps import skeleton
+
+    run = Path(args.run)
+    require((run / "slices.json").is_file(), run / "slices.json", "(file)", "slices.json from the slice_moments stage")
+    occ, grid = _load_hull_grid(run)
+    # The tracked slices are recomputed from the hull (deterministic, ~40 ms at 128^3)
+    # rather than parsed back from slices.json, which is the report of them.
+    sl, _, sk, times = pose_stage(occ, grid)
+    sk = _skeleton_or_fail(sk, run)
+    data = skeleton.skeleton_to_json(sk)
+    data["elapsed_s"] = times["fit_skeleton"]
+    io.write_json(run / "skeleton.json", data)
+    _info(f"skeleton: {len(sk.joints)} joints, body {sk.height:.2f} m, facing {np.round(sk.forward, 2).tolist()}")
+
+
+def cmd_figures(args) -> None:
+    """The pose figures of a run folder: figures/hull_centroids.png and figures/slice_ellipses.png."""
+    from avatar_steps import figures, slicing
+
+    run = Path(args.run)
+    occ, grid = _load_hull_grid(run)
+    sl = slicing.slice_volume(occ, grid)
+    skel = io.read_json(run / "skeleton.json") if (run / "skeleton.json").is_file() else None
+    big = sl.area >= max(4e-4, grid.voxel_size ** 2)
+    out = Path(args.out) if args.out else run / "figures"
+    name = args.title or run.name
+    with io.atomic_path(out / "hull_centroids.png") as tmp:
+        figures.hull_centroids(occ, grid, sl.centroid[big], skel, tmp, title=f"{name}: hull, centroids, skeleton")
+    with io.atomic_path(out / "slice_ellipses.png") as tmp:
+        figures.slice_ellipses(sl.centroid[big], sl.orientation[big], sl.alpha[big], sl.beta[big], tmp,
+                               title=f"{name}: slices and fitting ellipses")
+    _info(f"figures in {out}")
+
+
 def cmd_evaluate(args) -> None:
     """metrics.json of a run folder against the dataset's gt/ (timings only when there is none)."""
     run = Path(args.run)
     ds = io.Dataset(args.dataset)
     occ, origin, vs = io.read_hull(run / "hull.npz")
     timings = io.read_json(run / "timings.json").get("timings_s", {}) if (run / "timings.json").is_file() else {}
+    for name, stage in (("slices.json", "slice_moments"), ("skeleton.json", "fit_skeleton")):
+        if (run / name).is_file():
+            timings[stage] = io.read_json(run / name).get("elapsed_s")
     t = time.perf_counter()
     metrics = evaluate_run(ds, occ, origin, vs)
+    if (run / "skeleton.json").is_file():
+        metrics.update(skeleton_metrics(ds, io.read_json(run / "skeleton.json")["joints"]))
     timings["evaluate"] = time.perf_counter() - t
     metrics["timings_s"] = timings
     metrics["views"] = len(io.read_cameras(run / "cameras.json"))
@@ -176,13 +265,25 @@ def evaluate_run(ds: io.Dataset, occ, origin, vs) -> dict:
     return evaluate.hull_scores(occ, truth)
 
 
+def skeleton_metrics(ds: io.Dataset, joints: dict) -> dict:
+    """``mpjpe_m`` over the 14 evaluation joints and ``joint_errors_m`` against gt/joints.json."""
+    from avatar_steps.skeleton import EVAL_JOINTS, joint_errors
+
+    p = ds.root / "gt" / "joints.json"
+    if not p.is_file():
+        return {}
+    truth = io.read_json(p)["joints"]
+    errs = joint_errors(joints, truth, EVAL_JOINTS)
+    return {"mpjpe_m": float(np.mean(list(errs.values()))), "joint_errors_m": errs}
+
+
 def _summary(m: dict) -> str:
-    keys = [k for k in ("hull_iou", "hull_gt_covered") if k in m]
+    keys = [k for k in ("hull_iou", "hull_gt_covered", "mpjpe_m") if k in m]
     return "metrics: " + ", ".join(f"{k}={m[k]:.4f}" for k in keys) if keys else "metrics: no ground truth"
 
 
 def cmd_reconstruct(args) -> None:
-    """The whole pipeline so far in one process: masks, hull, metrics into OUT."""
+    """The whole pipeline so far in one process: masks, hull, slices, skeleton, metrics into OUT."""
     from avatar_steps import hull
 
     _check_resolution(args.resolution)
@@ -197,8 +298,16 @@ def cmd_reconstruct(args) -> None:
     timings["visual_hull"] = time.perf_counter() - t
     out = Path(args.out)
     _write_run(out, cams, masks, h, timings, args)
+    from avatar_steps import skeleton as skeleton_mod, slicing
+
+    sl, extra, sk, times = pose_stage(h.occupancy, h.grid)
+    timings.update(times)
+    io.write_json(out / "slices.json", {**slicing.slices_to_json(sl, extra), "elapsed_s": times["slice_moments"]})
+    sk = _skeleton_or_fail(sk, out)
+    io.write_json(out / "skeleton.json", {**skeleton_mod.skeleton_to_json(sk), "elapsed_s": times["fit_skeleton"]})
     t = time.perf_counter()
     metrics = evaluate_run(ds, h.occupancy, h.grid.origin, h.grid.voxel_size)
+    metrics.update(skeleton_metrics(ds, skeleton_mod.skeleton_to_json(sk)["joints"]))
     timings["evaluate"] = time.perf_counter() - t
     metrics.update({"timings_s": timings, "views": len(cams), "resolution": args.resolution})
     io.write_json(out / "metrics.json", metrics)
@@ -244,6 +353,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out", help="the run folder to write")
     _add_hull_args(p)
     p.set_defaults(func=cmd_hull)
+
+    p = sub.add_parser("slices", help="slices.json: blobs, moments, tracks of the hull's slices")
+    p.add_argument("run", help="a run folder with hull.npz")
+    p.set_defaults(func=cmd_slices)
+
+    p = sub.add_parser("skeleton", help="skeleton.json: the 18-limb HAnim skeleton fitted to the hull")
+    p.add_argument("run", help="a run folder with hull.npz and slices.json")
+    p.set_defaults(func=cmd_skeleton)
+
+    p = sub.add_parser("figures", help="pose figures (the paper's figures 14 and 6) as PNG")
+    p.add_argument("run")
+    p.add_argument("--out", default=None, help="folder (default RUN/figures)")
+    p.add_argument("--title", default=None)
+    p.set_defaults(func=cmd_figures)
 
     p = sub.add_parser("evaluate", help="metrics.json of a run folder against gt/")
     p.add_argument("dataset")

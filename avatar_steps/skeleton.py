@@ -184,6 +184,7 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     vs = grid.voxel_size
     if not occupancy.any():
         raise SkeletonError("hull", "a non-empty hull")
+    _check_one_body(occupancy, vs)
     ys = np.nonzero(occupancy.any(axis=(0, 2)))[0]
     y_floor = grid.origin[1] + ys[0] * vs
     hull_top = grid.origin[1] + (ys[-1] + 1) * vs
@@ -315,6 +316,21 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     _check_proportions(joints, H, R)
     boundaries = _boundaries(sl, joints, crotch_blob, chain, neck_i, y_arm, F)
     return Skeleton(joints, LIMBS, boundaries, parts, F, H)
+
+
+def _check_one_body(occupancy: np.ndarray, vs: float) -> None:
+    """Refuse a hull made of several separate bodies (two people, a stray object)."""
+    from scipy.ndimage import label
+
+    lab, n = label(occupancy, structure=np.ones((3, 3, 3), bool))
+    if n <= 1:
+        return
+    vol = np.bincount(lab.ravel())[1:] * vs ** 3
+    parts = np.sort(vol)[::-1]
+    others = parts[1:][parts[1:] > max(0.02 * parts[0], 0.001)]
+    if len(others):
+        raise SkeletonError("body", f"one person (the hull has {1 + len(others)} separate parts of "
+                            + ", ".join(f"{v * 1000:.1f}" for v in [parts[0], *others]) + " litres)")
 
 
 def _check_proportions(joints: dict, H: float, R: dict) -> None:

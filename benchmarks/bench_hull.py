@@ -1,4 +1,4 @@
-"""Benchmark: the CPU plane-sweep hull against its peers, measured in the same run.
+"""Benchmark: the CPU plane-sweep hull against its peers, and the pose stage, in one run.
 
 8 views of 256x512 (the wolf spec), a cubic 2 m box at 64^3, 128^3 and 256^3
 voxels (the same grid for every method). Prints the median of repeated runs
@@ -110,6 +110,22 @@ def main():
             print(f"  {k:18s} {v * 1000:10.1f} ms   {v / base:8.1f} x cpu_sweep")
             rows.append({"resolution": n, "method": k, "median_s": v, "ratio_to_cpu_sweep": v / base,
                          "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}"})
+    # The pose stage on the stage's own grid (128 voxels along the silhouettes' box).
+    from avatar_steps import skeleton, slicing
+
+    h = hull.visual_hull(cams, masks, 128)
+
+    def pose():
+        sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
+        skeleton.fit_skeleton(h.occupancy, h.grid, sl)
+
+    t_pose = median_time(pose, args.repeats)
+    t_slices = median_time(lambda: slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size),
+                           args.repeats)
+    print(f"\npose stage at 128^3 (grid {h.grid.shape}, median of {args.repeats}): slicing + tracking "
+          f"{t_slices * 1000:.1f} ms, slicing + skeleton {t_pose * 1000:.1f} ms")
+    rows.append({"resolution": 128, "method": "slicing_and_skeleton", "median_s": t_pose, "ratio_to_cpu_sweep": float("nan"),
+                 "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}"})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

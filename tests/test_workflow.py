@@ -24,19 +24,23 @@ def test_workflow_runs_and_caches(tmp_path):
     res = tmp_path / "results"
     cfg.write_text(yaml.safe_dump({
         "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
-        "views": [4, 8], "resolutions": [32], "results": str(res),
+        "views": [4, 8], "resolutions": [64], "results": str(res),
     }))
     p = _snakemake(cfg)
     assert p.returncode == 0, p.stderr[-3000:]
-    metrics = {v: json.loads((res / "wolf" / f"v{v}_r32" / "metrics.json").read_text()) for v in (4, 8)}
+    metrics = {v: json.loads((res / "wolf" / f"v{v}_r64" / "metrics.json").read_text()) for v in (4, 8)}
     # More views carve a tighter hull (the visual hull shrinks monotonically with views).
     assert metrics[8]["hull_voxels"] < metrics[4]["hull_voxels"]
-    assert metrics[8]["hull_iou"] > 0.6
+    assert metrics[8]["hull_iou"] > 0.8
+    assert metrics[8]["mpjpe_m"] < 0.05 and len(metrics[8]["joint_errors_m"]) == 14
+    assert set(metrics[8]["timings_s"]) >= {"segment", "visual_hull", "slice_moments", "fit_skeleton", "evaluate"}
     for v in (4, 8):
-        run = res / "wolf" / f"v{v}_r32"
+        run = res / "wolf" / f"v{v}_r64"
         assert len(list((run / "masks").glob("*.png"))) == v
-        assert (res / "logs" / "visual_hull" / f"wolf_v{v}_r32.log").is_file()
-        assert (res / "benchmarks" / "visual_hull" / f"wolf_v{v}_r32.tsv").is_file()
+        for f in ("slices.json", "skeleton.json", "figures/hull_centroids.png", "figures/slice_ellipses.png"):
+            assert (run / f).is_file(), f
+        assert (res / "logs" / "visual_hull" / f"wolf_v{v}_r64.log").is_file()
+        assert (res / "benchmarks" / "visual_hull" / f"wolf_v{v}_r64.tsv").is_file()
     # Everything is cached: a second run has nothing to do.
     q = _snakemake(cfg, "--dry-run")
     assert q.returncode == 0

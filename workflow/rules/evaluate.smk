@@ -1,4 +1,4 @@
-# Stage 9: evaluation against gt/ with Open3D; metrics.json per run.
+# Stage 9: evaluation against gt/ with Open3D (hull) and the true joints; metrics.json per run.
 
 
 rule evaluate:
@@ -7,6 +7,8 @@ rule evaluate:
         hull=rules.visual_hull.output.hull,
         cameras=rules.visual_hull.output.cameras,
         timings=rules.visual_hull.output.timings,
+        skeleton=rules.fit_skeleton.output.skeleton,
+        figures=rules.pose_figures.output.centroids,
     output:
         metrics=report(
             f"{run_dir()}/metrics.json",

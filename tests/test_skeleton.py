@@ -1,0 +1,155 @@
+"""Pose estimation on the synthetic sets: joint errors, left/right, front/back, clear refusals."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+
+from avatar_steps import body, hull, skeleton, slicing, synthetic
+from avatar_steps.io import select_views, write_hull
+from conftest import REPO, run_cli
+
+SPECS = REPO / "datasets_synthetic"
+POSES = ["arms_raised", "arms_forward", "legs_apart", "step", "turned_torso", "turned_away"]
+
+
+def _fit(cams, masks, resolution):
+    h = hull.visual_hull(cams, masks, resolution)
+    sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
+    return h, sl, skeleton.fit_skeleton(h.occupancy, h.grid, sl)
+
+
+def _render(name):
+    spec = synthetic.parse_spec(yaml.safe_load((SPECS / f"{name}.yaml").read_text()), name)
+    return synthetic.render_spec(spec)
+
+
+def test_wolf_8_views_128(wolf_views, wolf):
+    cams, masks, _ = wolf_views
+    _, _, sk = _fit(cams, masks, 128)
+    truth = json.loads((wolf / "gt" / "joints.json").read_text())["joints"]
+    e = skeleton.joint_errors(sk.joints, truth)
+    assert len(e) == 14
+    assert np.mean(list(e.values())) <= 0.05, e
+    assert max(e.values()) <= 0.10, e
+    # Left is the subject's left (+X for wolf, which faces +Z), front is front.
+    assert sk.forward @ np.array([0, 0, 1.0]) > 0.95
+    for j in ("hip", "knee", "ankle", "shoulder", "elbow", "wrist"):
+        assert sk.joints[f"l_{j}"][0] > sk.joints[f"r_{j}"][0], j
+    assert sk.joints["l_toe_tip"][2] > sk.joints["l_ankle"][2]
+
+
+def test_wolf_4_views_64(wolf_views, wolf):
+    cams, masks, _ = wolf_views
+    idx = select_views(len(cams), 4)
+    _, _, sk = _fit([cams[i] for i in idx], [masks[i] for i in idx], 64)
+    truth = json.loads((wolf / "gt" / "joints.json").read_text())["joints"]
+    assert np.mean(list(skeleton.joint_errors(sk.joints, truth).values())) <= 0.08
+
+
+@pytest.mark.parametrize("name", POSES)
+def test_pose_specs(name):
+    ds = _render(name)
+    _, _, sk = _fit(ds.cameras, ds.masks, 128)
+    e = skeleton.joint_errors(sk.joints, ds.body.joints)
+    assert np.mean(list(e.values())) <= 0.08, e
+    # Left and right stay the subject's own, whichever way it faces.
+    left = np.cross(skeleton.UP, sk.forward)
+    true_left = ds.body.joints["l_hip"] - ds.body.joints["r_hip"]
+    assert left @ true_left > 0
+
+
+def test_boundaries_reported(wolf_views):
+    cams, masks, _ = wolf_views
+    _, _, sk = _fit(cams, masks, 96)
+    for b in ("crotch", "neck", "l_armpit", "r_armpit", "l_elbow", "r_knee", "l_wrist"):
+        assert b in sk.boundaries, b
+    c = sk.boundaries["crotch"]["point"]
+    assert sk.joints["l_knee"][1] < c[1] < sk.joints["vl1"][1]
+
+
+def test_tracking_marks_crotch_and_armpits(wolf_views):
+    cams, masks, _ = wolf_views
+    h = hull.visual_hull(cams, masks, 128)
+    sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
+    splits = sorted({round(float(sl.centroid[b, 1]), 2) for b in range(len(sl))
+                     if "split" in sl.events[b] and sl.area[b] > 0.005})
+    # The torso splits into the legs at the crotch (~0.74 m) and from the arms at the armpits (~1.18 m).
+    assert any(0.65 < y < 0.85 for y in splits), splits
+    assert any(1.05 < y < 1.25 for y in splits), splits
+
+
+def test_reference_constants_match_the_body_model():
+    b = body.make_body()
+    J, H = b.joints, b.vertices[:, 1].max()
+    R = skeleton.REFERENCE
+    d = lambda a, c: np.linalg.norm(J[a] - J[c]) / H  # noqa: E731
+    assert abs(d("l_ankle", "l_knee") - R["shin"]) < 2e-3
+    assert abs(d("l_knee", "l_hip") - R["thigh"]) < 2e-3
+    assert abs(d("l_shoulder", "l_elbow") - R["upper_arm"]) < 2e-3
+    assert abs(d("l_elbow", "l_wrist") - R["forearm"]) < 2e-3
+    assert abs(J["l_hip"][1] / H - R["hip_height"]) < 2e-3
+    assert abs(J["l_shoulder"][1] / H - R["shoulder_height"]) < 2e-3
+
+
+# ---------------------------------------------------------------- refusals
+@pytest.fixture(scope="module")
+def wolf_hull(wolf_views):
+    cams, masks, _ = wolf_views
+    return hull.visual_hull(cams, masks, 64)
+
+
+def _refuses(occ, grid, part):
+    sl = slicing.track_blobs(slicing.slice_volume(occ, grid), grid.voxel_size)
+    with pytest.raises(skeleton.SkeletonError) as e:
+        skeleton.fit_skeleton(occ, grid, sl)
+    assert e.value.part == part, str(e.value)
+    return str(e.value)
+
+
+def test_refuses_a_stray_blob(wolf_hull):
+    occ = wolf_hull.occupancy.copy()
+    occ[-9:-1, 5:13, -9:-1] = True  # a 20 cm box beside the body
+    assert "one person" in _refuses(occ, wolf_hull.grid, "body")
+
+
+def test_refuses_two_people(wolf_hull):
+    occ = wolf_hull.occupancy
+    two = np.concatenate([occ, np.zeros_like(occ[:8]), occ], axis=0)
+    g = hull.Grid(wolf_hull.grid.origin, wolf_hull.grid.voxel_size, two.shape)
+    assert "2 separate parts" in _refuses(two, g, "body")
+
+
+def test_refuses_a_lying_body(wolf_hull):
+    occ = np.ascontiguousarray(np.transpose(wolf_hull.occupancy, (1, 0, 2)))
+    g = hull.Grid(wolf_hull.grid.origin, wolf_hull.grid.voxel_size, occ.shape)
+    assert "lying" in _refuses(occ, g, "body")
+
+
+def test_refuses_a_body_without_arms(wolf_views):
+    cams, masks, _ = wolf_views
+    h = hull.visual_hull(cams, masks, 64)
+    occ = h.occupancy.copy()
+    x = h.grid.centers(0)
+    occ[np.abs(x) > 0.2] = False  # cut both arms off
+    _refuses(occ, h.grid, "arms")
+
+
+def test_refusal_keeps_slices_json(tmp_path, wolf_hull):
+    run = tmp_path / "run"
+    occ = wolf_hull.occupancy.copy()
+    x = wolf_hull.grid.centers(0)
+    occ[np.abs(x) > 0.2] = False
+    write_hull(run / "hull.npz", occ, wolf_hull.grid.origin, wolf_hull.grid.voxel_size)
+    rc, _, err = run_cli("slices", run)
+    assert rc == 0, err
+    rc, _, err = run_cli("skeleton", run)
+    assert rc == 2
+    line = err.strip().splitlines()[-1]
+    assert "hull.npz" in line and "skeleton.arms" in line and "slices.json" in line
+    assert not (run / "skeleton.json").exists()
+    blobs = json.loads((run / "slices.json").read_text())["blobs"]
+    assert len(blobs) > 50 and {"axis", "area", "centroid", "orientation", "alpha", "beta",
+                                "eccentricity", "track", "discontinuity"} <= set(blobs[0])
