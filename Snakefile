@@ -21,6 +21,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/datasets.smk"
 include: "workflow/rules/hull.smk"
 include: "workflow/rules/pose.smk"
+include: "workflow/rules/reference.smk"
 include: "workflow/rules/evaluate.smk"
 
 

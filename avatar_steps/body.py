@@ -122,44 +122,94 @@ class Body:
     bone_transforms: np.ndarray
 
 
-def make_body(shape=None, rotations_deg=None, yaw_deg: float = 0.0, position_xz=(0.0, 0.0)) -> Body:
-    """Pose the Anny body and place it on the floor.
+def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) turning direction ``a`` onto direction ``b`` (no twist)."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if np.linalg.norm(v) < 1e-9:
+        if c > 0:
+            return np.eye(3)
+        # Half turn about any axis perpendicular to a.
+        axis = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
+        return Rotation.from_rotvec(np.pi * axis / np.linalg.norm(axis)).as_matrix()
+    angle = np.arctan2(np.linalg.norm(v), c)
+    return Rotation.from_rotvec(angle * v / np.linalg.norm(v)).as_matrix()
+
+
+def twist_to(R: np.ndarray, axis: np.ndarray, current: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Compose ``R`` with the turn about ``axis`` that brings ``current`` (after R) towards ``target``."""
+    axis = axis / np.linalg.norm(axis)
+    c = R @ current
+    c = c - axis * np.dot(c, axis)
+    t = target - axis * np.dot(target, axis)
+    if np.linalg.norm(c) < 1e-9 or np.linalg.norm(t) < 1e-9:
+        return R
+    ang = np.arctan2(np.dot(np.cross(c, t), axis), np.dot(c, t))
+    return Rotation.from_rotvec(ang * axis).as_matrix() @ R
+
+
+@dataclass
+class Posed:
+    """A posed body before it is placed: world axes (Y up, facing +Z), root at the origin."""
+
+    vertices: np.ndarray
+    transforms: np.ndarray   # (J, 4, 4) bone transforms, world axes
+    params: dict             # the body model's inputs (shape, body_pose, ...), for re-posing
+
+
+def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
+    """Pose the Anny body by world-axis rotations or by target bone directions, parents first.
 
     Parameters
     ----------
-    shape : sequence of 6 floats in 0..1, optional
-        gender, age, muscle, weight, height, proportions (0.5 each by default).
-    rotations_deg : dict bone name -> (3,) rotation vector in degrees, optional
-        Each is a rotation in *world* axes (Y up, subject facing +Z) applied at
-        that bone after its parents have turned (parents first).
-    yaw_deg : float
-        Turn of the whole body about the vertical axis.
-    position_xz : (2,) floats
-        Where the midpoint between the hips stands on the floor, metres.
+    shape : 6 floats in 0..1 (gender, age, muscle, weight, height, proportions), optional.
+    rotations_deg : dict bone -> (3,) rotation vector in degrees, world axes (Y up, facing +Z),
+        applied at that bone after its parents have turned.
+    directions : dict bone -> (child_bone, target (3,)[, (bone_a, bone_b, target2 (3,))]).
+        The bone turns by the smallest rotation that points the segment from its head to
+        ``child_bone``'s head along ``target`` (world axes of the unplaced body), so twist stays
+        as in the rest pose; with the optional third item it then twists about ``target`` until
+        the vector from ``bone_b``'s head to ``bone_a``'s head points as near ``target2`` as it can.
     """
     m = model()
-    names, parents, tris, parts = _rig()
+    names, parents, _, _ = _rig()
     p = m.get_rest_pose(batch_dims=(1,))
     if shape is not None:
         p["shape"] = np.asarray(shape, np.float64).reshape(1, 6)
     rotations_deg = dict(rotations_deg or {})
-    if rotations_deg:
+    directions = dict(directions or {})
+    if rotations_deg or directions:
         rest = np.asarray(m.forward_skeleton(**p))[0]
         G = rest[:, :3, :3]
-        delta = np.tile(np.eye(3), (len(names), 1, 1))  # world delta of each joint
+        heads = rest[:, :3, 3]
+        idx = {n: i for i, n in enumerate(names)}
+        delta = np.tile(np.eye(3), (len(names), 1, 1))  # model-frame rotation of each joint
         body_rows = {j: r for r, j in enumerate(m.pose_joint_indices["body_pose"])}
         body_pose = np.array(p["body_pose"], dtype=np.float64)
-        unknown = [b for b in rotations_deg if b not in names]
+        unknown = [b for b in list(rotations_deg) + list(directions) if b not in idx]
         if unknown:
             raise KeyError(f"unknown bone {unknown[0]!r}")
         C = MODEL_TO_WORLD
         for j in range(len(names)):  # joints are ordered parents first
             par = parents[j]
             Dp = delta[par] if par >= 0 else np.eye(3)
-            if names[j] in rotations_deg:
+            name = names[j]
+            if name in rotations_deg or name in directions:
                 if j not in body_rows:
-                    raise KeyError(f"bone {names[j]!r} is not driven by the body pose")
-                Rw = C.T @ Rotation.from_rotvec(np.deg2rad(rotations_deg[names[j]])).as_matrix() @ C
+                    raise KeyError(f"bone {name!r} is not driven by the body pose")
+                Rw = np.eye(3)
+                if name in rotations_deg:
+                    Rw = C.T @ Rotation.from_rotvec(np.deg2rad(rotations_deg[name])).as_matrix() @ C
+                if name in directions:
+                    child, target, *second = directions[name]
+                    seg = Dp @ (heads[idx[child]] - heads[j])
+                    t = C.T @ np.asarray(target, float)
+                    Rw = minimal_rotation(seg, t)
+                    if second:
+                        a, b, t2 = second[0]
+                        Rw = twist_to(Rw, t, Dp @ (heads[idx[a]] - heads[idx[b]]), C.T @ np.asarray(t2, float))
                 local = G[j].T @ Dp.T @ Rw @ Dp @ G[j]
                 body_pose[0, body_rows[j]] = Rotation.from_matrix(local).as_rotvec()
                 delta[j] = Rw @ Dp
@@ -170,19 +220,38 @@ def make_body(shape=None, rotations_deg=None, yaw_deg: float = 0.0, position_xz=
     T = np.asarray(m.forward_skeleton(**p))[0]
     W = np.eye(4)
     W[:3, :3] = MODEL_TO_WORLD
-    T = W @ T
-    # Yaw about the vertical axis, then stand on the floor with the hips' midpoint at position_xz.
+    return Posed(verts, W @ T, {k: np.asarray(v).copy() for k, v in p.items()})
+
+
+def hanim_joints(transforms: np.ndarray, vertices: np.ndarray) -> dict:
+    """HAnim joints (CONVENTIONS.md) from bone transforms; head_top is the head's highest vertex.
+
+    ``vertices`` are those of the full Anny mesh (their part labels pick the head).
+    """
+    names, _, _, parts = _rig()
+    idx = {n: i for i, n in enumerate(names)}
+    heads = transforms[:, :3, 3]
+    joints = {h: heads[idx[b]].copy() for h, b in HANIM_TO_BONE.items()}
+    joints["HumanoidRoot"] = 0.5 * (joints["l_hip"] + joints["r_hip"])
+    head = vertices[parts == PARTS.index("head")]
+    joints["head_top"] = head[head[:, 1].argmax()].copy()
+    return joints
+
+
+def make_body(shape=None, rotations_deg=None, yaw_deg: float = 0.0, position_xz=(0.0, 0.0)) -> Body:
+    """Pose the Anny body (:func:`pose_body`), turn it by ``yaw_deg`` and stand it on the floor.
+
+    ``position_xz`` is where the midpoint between the hips stands, metres.
+    """
+    _, _, tris, parts = _rig()
+    posed = pose_body(shape, rotations_deg)
+    verts, T = posed.vertices, posed.transforms.copy()
     Ry = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()
     verts = verts @ Ry.T
     T[:, :3, :] = np.einsum("ij,njk->nik", Ry, T[:, :3, :])
-    heads = T[:, :3, 3]
-    idx = {n: i for i, n in enumerate(names)}
-    hips = 0.5 * (heads[idx["upperleg01.L"]] + heads[idx["upperleg01.R"]])
+    j0 = hanim_joints(T, verts)
+    hips = j0["HumanoidRoot"]
     shift = np.array([position_xz[0] - hips[0], -verts[:, 1].min(), position_xz[1] - hips[2]])
     verts = verts + shift
     T[:, :3, 3] += shift
-    heads = T[:, :3, 3]
-    joints = {h: heads[idx[b]].copy() for h, b in HANIM_TO_BONE.items()}
-    joints["HumanoidRoot"] = 0.5 * (joints["l_hip"] + joints["r_hip"])
-    joints["head_top"] = verts[verts[:, 1].argmax()].copy()
-    return Body(verts, tris, parts.copy(), joints, T)
+    return Body(verts, tris, parts.copy(), hanim_joints(T, verts), T)

@@ -229,6 +229,104 @@ def cmd_figures(args) -> None:
     _info(f"figures in {out}")
 
 
+def _reference_args(args):
+    shape = None
+    if getattr(args, "shape", None):
+        shape = [float(x) for x in args.shape.split(",")]
+        if len(shape) != 6 or not all(0 <= x <= 1 for x in shape):
+            raise InputError("(command line)", "--shape", "six comma-separated values in 0..1 "
+                             "(gender, age, muscle, weight, height, proportions)")
+    faces = getattr(args, "faces", None)
+    if faces is not None and faces < 500:
+        raise InputError("(command line)", "--faces", f"at least 500 triangles (got {faces})")
+    return shape, faces
+
+
+def cmd_align(args) -> None:
+    """aligned.ply (part label per vertex) and aligned.json (posed joints, transform) of a run folder."""
+    from avatar_steps import reference
+
+    run = Path(args.run)
+    shape, faces = _reference_args(args)
+    skel = io.read_json(run / "skeleton.json")
+    require("joints" in skel, run / "skeleton.json", "joints", "the joints of the fit_skeleton stage")
+    missing = [j for j in ("HumanoidRoot", "l_hip", "r_hip", "vl1", "head_top", "l_ankle", "r_ankle")
+               if j not in skel["joints"]]
+    require(not missing, run / "skeleton.json", f"joints.{missing[0] if missing else ''}", "present")
+    t = time.perf_counter()
+    ref = reference.make_reference(shape, faces)
+    al = reference.align(ref, skel["joints"], skel.get("height_m"))
+    elapsed = time.perf_counter() - t
+    io.write_ply(run / "aligned.ply", al.vertices, al.faces, colors=reference.PART_COLORS[al.parts],
+                 vertex_attributes={"part": al.parts.astype(np.int32)})
+    io.write_json(run / "aligned.json", {
+        "joints": al.joints, "parts": list(__import__("avatar_steps.body", fromlist=["PARTS"]).PARTS),
+        "shape": ref.shape, "faces": int(len(al.faces)), "scale": al.scale, "rotation": al.rotation,
+        "translation": al.translation, "body_pose": al.params["body_pose"][0], "elapsed_s": elapsed})
+    _info(f"aligned reference: {len(al.faces)} faces, scale {al.scale:.3f}")
+
+
+def cmd_render_reference(args) -> None:
+    """reference/<id>.npz (mask, part, depth, face, vertex) and <id>_parts.png for every view of a run."""
+    from avatar_steps import reference
+
+    run = Path(args.run)
+    V, F, _, attrs = io.read_mesh(run / "aligned.ply", field="aligned reference")
+    require("part" in attrs, run / "aligned.ply", "part", "a body-part label per vertex (from align_reference)")
+    cams = io.read_cameras(run / "cameras.json")
+    t = time.perf_counter()
+    views = reference.render_views(V, F, attrs["part"].astype(np.int64), cams)
+    elapsed = time.perf_counter() - t
+    out = Path(args.out) if args.out else run / "reference"
+    with io.atomic_path(out) as tmp:
+        tmp.mkdir(parents=True)
+        for c, v in zip(cams, views):
+            np.savez_compressed(tmp / f"{c.id}.npz", mask=v.mask, part=v.part.astype(np.int8), depth=v.depth,
+                                face=v.face, vertex=v.vertex)
+            img = np.where(v.mask[..., None], reference.PART_COLORS[np.maximum(v.part, 0)], 0).astype(np.uint8)
+            io.write_png(tmp / f"{c.id}_parts.png", img)
+        io.write_json(tmp / "render.json", {"views": [c.id for c in cams], "elapsed_s": elapsed})
+    _info(f"rendered the aligned reference in {len(cams)} views ({elapsed / len(cams) * 1000:.1f} ms a view)")
+
+
+def reference_metrics(run: Path, ds: io.Dataset | None) -> dict:
+    """Silhouette IoU of the aligned reference against the subject's masks; its joint error."""
+    from avatar_steps.reference import silhouette_iou
+
+    ref_dir = run / "reference"
+    if not ref_dir.is_dir():
+        return {}
+    cams = io.read_cameras(run / "cameras.json")
+    ious = {}
+    for c in cams:
+        with np.load(ref_dir / f"{c.id}.npz") as z:
+            ious[c.id] = silhouette_iou(z["mask"], io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)))
+    out = {"aligned_silhouette_iou_mean": float(np.mean(list(ious.values()))),
+           "aligned_silhouette_iou_min": float(np.min(list(ious.values()))),
+           "aligned_silhouette_iou": ious}
+    if ds is not None and (run / "aligned.json").is_file():
+        m = skeleton_metrics(ds, io.read_json(run / "aligned.json")["joints"])
+        if m:
+            out["aligned_mpjpe_m"] = m["mpjpe_m"]
+            out["aligned_joint_errors_m"] = m["joint_errors_m"]
+    return out
+
+
+def cmd_reference_figure(args) -> None:
+    """figures/subject_reference.png: subject and aligned reference side by side per view (figure 15)."""
+    from avatar_steps import figures
+
+    run = Path(args.run)
+    ds = io.Dataset(args.dataset)
+    cams = io.read_cameras(run / "cameras.json")
+    subj = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
+    refs = [io.read_image(run / "reference" / f"{c.id}_parts.png") for c in cams]
+    out = Path(args.out) if args.out else run / "figures" / "subject_reference.png"
+    with io.atomic_path(out) as tmp:
+        figures.side_by_side(subj, refs, [c.id for c in cams], tmp, title=args.title or "subject and aligned reference")
+    _info(f"figure {out}")
+
+
 def cmd_evaluate(args) -> None:
     """metrics.json of a run folder against the dataset's gt/ (timings only when there is none)."""
     run = Path(args.run)
@@ -242,6 +340,10 @@ def cmd_evaluate(args) -> None:
     metrics = evaluate_run(ds, occ, origin, vs)
     if (run / "skeleton.json").is_file():
         metrics.update(skeleton_metrics(ds, io.read_json(run / "skeleton.json")["joints"]))
+    metrics.update(reference_metrics(run, ds))
+    for name, stage in (("aligned.json", "align_reference"), ("reference/render.json", "render_reference")):
+        if (run / name).is_file():
+            timings[stage] = io.read_json(run / name).get("elapsed_s")
     timings["evaluate"] = time.perf_counter() - t
     metrics["timings_s"] = timings
     metrics["views"] = len(io.read_cameras(run / "cameras.json"))
@@ -367,6 +469,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="folder (default RUN/figures)")
     p.add_argument("--title", default=None)
     p.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("align", help="aligned.ply: the reference body posed and scaled to skeleton.json")
+    p.add_argument("run")
+    p.add_argument("--shape", default=None, help="reference phenotype: 6 comma-separated values 0..1")
+    p.add_argument("--faces", type=int, default=None, help="decimate the reference to about N triangles")
+    p.set_defaults(func=cmd_align)
+
+    p = sub.add_parser("render-reference", help="the aligned reference rendered from every camera of the run")
+    p.add_argument("run")
+    p.add_argument("--out", default=None)
+    p.set_defaults(func=cmd_render_reference)
+
+    p = sub.add_parser("reference-figure", help="subject and aligned reference side by side (figure 15)")
+    p.add_argument("dataset")
+    p.add_argument("run")
+    p.add_argument("--out", default=None)
+    p.add_argument("--title", default=None)
+    p.set_defaults(func=cmd_reference_figure)
 
     p = sub.add_parser("evaluate", help="metrics.json of a run folder against gt/")
     p.add_argument("dataset")

@@ -83,3 +83,23 @@ def slice_ellipses(centroids: np.ndarray, orientation: np.ndarray, alpha: np.nda
     fig.tight_layout()
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def side_by_side(top: list, bottom: list, labels: list, path, title: str = "") -> None:
+    """Figure 15: one column per view, the subject's image above, the reference's parts below."""
+    plt = _plt()
+    n = len(top)
+    fig, axes = plt.subplots(2, n, figsize=(1.4 * n, 5.6), squeeze=False)
+    for k in range(n):
+        for r, img in enumerate((top[k], bottom[k])):
+            ax = axes[r, k]
+            ax.imshow(img)
+            ax.set_xticks([])
+            ax.set_yticks([])
+        axes[0, k].set_title(labels[k], fontsize=8)
+    axes[0, 0].set_ylabel("subject")
+    axes[1, 0].set_ylabel("reference")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

@@ -329,3 +329,33 @@ def read_hull(path):
     require(origin.shape == (3,) and np.all(np.isfinite(origin)), path, "origin", "3 finite numbers")
     require(np.isfinite(vs) and vs > 0, path, "voxel_size", "a positive number")
     return occ, origin, vs
+
+
+# ---------------------------------------------------------------- meshes
+def read_mesh(path, field="mesh"):
+    """Load a PLY mesh: (vertices (N, 3), faces (F, 3), colors (N, 3) uint8 or None, attributes).
+
+    ``attributes`` holds the extra per-vertex PLY properties (e.g. ``part``).
+    """
+    import trimesh
+
+    path = Path(path)
+    require(path.is_file(), path, field, "an existing PLY mesh")
+    try:
+        m = trimesh.load(path, process=False, force="mesh")
+    except Exception:
+        raise InputError(path, field, "a readable PLY mesh") from None
+    V = np.asarray(m.vertices, np.float64)
+    F = np.asarray(m.faces, np.int64)
+    require(len(V) > 0 and len(F) > 0, path, field, "a mesh with vertices and faces")
+    require(bool(np.all(np.isfinite(V))), path, "vertices", "finite coordinates (found NaN or infinity)")
+    colors = None
+    if getattr(m.visual, "kind", None) == "vertex":
+        colors = np.asarray(m.visual.vertex_colors)[:, :3].astype(np.uint8)
+    attrs = {}
+    raw = m.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
+    if raw is not None:
+        for name in raw.dtype.names:
+            if name not in ("x", "y", "z", "red", "green", "blue", "alpha"):
+                attrs[name] = np.asarray(raw[name]).ravel()
+    return V, F, colors, attrs

@@ -126,6 +126,19 @@ def main():
           f"{t_slices * 1000:.1f} ms, slicing + skeleton {t_pose * 1000:.1f} ms")
     rows.append({"resolution": 128, "method": "slicing_and_skeleton", "median_s": t_pose, "ratio_to_cpu_sweep": float("nan"),
                  "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}"})
+    # One view of the aligned reference (silhouette, part id, depth) with the CPU renderer.
+    from avatar_steps import reference
+    from avatar_steps.render import MeshRenderer
+
+    sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
+    al = reference.align(reference.make_reference(), skeleton.fit_skeleton(h.occupancy, h.grid, sl).joints)
+    renderer = MeshRenderer(al.vertices, al.faces, reference.PART_COLORS[al.parts], al.parts)
+    k = iter(range(10 ** 9))
+    t_ref = median_time(lambda: renderer.render(cams[next(k) % len(cams)]), max(10, args.repeats))
+    print(f"aligned reference ({len(al.faces)} triangles), one {cams[0].width}x{cams[0].height} view "
+          f"(silhouette, parts, depth): {t_ref * 1000:.1f} ms")
+    rows.append({"resolution": 0, "method": "render_reference_view", "median_s": t_ref, "ratio_to_cpu_sweep": float("nan"),
+                 "views": 1, "image": f"{cams[0].width}x{cams[0].height}"})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))

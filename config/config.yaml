@@ -12,4 +12,7 @@ hull:
   conservative: false  # true: whole-footprint test; the hull contains the subject
 segment:
   threshold: 12.0      # colour difference (CIELAB units, lightness half-weighted)
+reference:
+  shape: null          # Anny phenotype of the reference body (6 values 0..1); null = neutral
+  faces: null          # decimate to about this many triangles (the paper's Hiro: 8554); null = 27420
 results: results

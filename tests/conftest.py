@@ -58,3 +58,21 @@ def run_cli(*args, cwd=None):
     p = subprocess.run([sys.executable, "-m", "avatar_steps", *map(str, args)],
                        capture_output=True, text=True, cwd=cwd or REPO)
     return p.returncode, p.stdout, p.stderr
+
+
+POSES = ["arms_raised", "arms_forward", "legs_apart", "step", "turned_torso", "turned_away"]
+
+
+@pytest.fixture(scope="session")
+def pose_fits():
+    """Each pose spec rendered, carved at 128^3 from its 8 views and fitted: name -> (render, hull, skeleton)."""
+    from avatar_steps import hull, skeleton, slicing, synthetic
+
+    out = {}
+    for name in POSES:
+        p = REPO / "datasets_synthetic" / f"{name}.yaml"
+        ds = synthetic.render_spec(synthetic.parse_spec(yaml.safe_load(p.read_text()), p))
+        h = hull.visual_hull(ds.cameras, ds.masks, 128)
+        sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
+        out[name] = (ds, h, skeleton.fit_skeleton(h.occupancy, h.grid, sl))
+    return out

@@ -9,21 +9,15 @@ import yaml
 
 from avatar_steps import body, hull, skeleton, slicing, synthetic
 from avatar_steps.io import select_views, write_hull
-from conftest import REPO, run_cli
+from conftest import POSES, REPO, run_cli
 
 SPECS = REPO / "datasets_synthetic"
-POSES = ["arms_raised", "arms_forward", "legs_apart", "step", "turned_torso", "turned_away"]
 
 
 def _fit(cams, masks, resolution):
     h = hull.visual_hull(cams, masks, resolution)
     sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
     return h, sl, skeleton.fit_skeleton(h.occupancy, h.grid, sl)
-
-
-def _render(name):
-    spec = synthetic.parse_spec(yaml.safe_load((SPECS / f"{name}.yaml").read_text()), name)
-    return synthetic.render_spec(spec)
 
 
 def test_wolf_8_views_128(wolf_views, wolf):
@@ -50,9 +44,8 @@ def test_wolf_4_views_64(wolf_views, wolf):
 
 
 @pytest.mark.parametrize("name", POSES)
-def test_pose_specs(name):
-    ds = _render(name)
-    _, _, sk = _fit(ds.cameras, ds.masks, 128)
+def test_pose_specs(name, pose_fits):
+    ds, _, sk = pose_fits[name]
     e = skeleton.joint_errors(sk.joints, ds.body.joints)
     assert np.mean(list(e.values())) <= 0.08, e
     # Left and right stay the subject's own, whichever way it faces.

@@ -40,3 +40,9 @@ def all_targets():
 HULL = config.get("hull", {})
 HULL_FLAGS = f"--backend {HULL.get('backend', 'cpu')}" + (" --conservative" if HULL.get("conservative") else "")
 SEGMENT_THRESHOLD = config.get("segment", {}).get("threshold", 12.0)
+
+REFERENCE = config.get("reference", {})
+REFERENCE_FLAGS = " ".join(
+    ([f"--shape {','.join(str(float(x)) for x in REFERENCE['shape'])}"] if REFERENCE.get("shape") else [])
+    + ([f"--faces {int(REFERENCE['faces'])}"] if REFERENCE.get("faces") else [])
+)

@@ -9,6 +9,8 @@ rule evaluate:
         timings=rules.visual_hull.output.timings,
         skeleton=rules.fit_skeleton.output.skeleton,
         figures=rules.pose_figures.output.centroids,
+        reference=rules.render_reference.output.views,
+        reference_figure=rules.reference_figure.output.figure,
     output:
         metrics=report(
             f"{run_dir()}/metrics.json",

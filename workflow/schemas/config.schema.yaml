@@ -39,4 +39,19 @@ properties:
     default: {}
     properties:
       threshold: {type: number, exclusiveMinimum: 0, default: 12.0}
+  reference:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      shape:
+        description: Anny phenotype of the reference (gender, age, muscle, weight, height, proportions)
+        type: [array, "null"]
+        items: {type: number, minimum: 0, maximum: 1}
+        minItems: 6
+        maxItems: 6
+      faces:
+        description: decimate the reference to about this many triangles (the paper's Hiro had 8554)
+        type: [integer, "null"]
+        minimum: 500
   results: {type: string, default: results}

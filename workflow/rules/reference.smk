@@ -1,0 +1,70 @@
+# Stage 6: the synthetic reference body aligned to the estimated pose, rendered from the
+# subject's cameras; the paper's figure 15.
+
+
+rule align_reference:
+    input:
+        skeleton=rules.fit_skeleton.output.skeleton,
+    output:
+        aligned=f"{run_dir()}/aligned.ply",
+        info=f"{run_dir()}/aligned.json",
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        flags=REFERENCE_FLAGS,
+    log:
+        f"{RESULTS}/logs/align_reference/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/align_reference/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2500,
+        runtime=10,
+    shell:
+        "{PY} align {params.run} {params.flags} 2> {log}"
+
+
+rule render_reference:
+    input:
+        aligned=rules.align_reference.output.aligned,
+        cameras=rules.visual_hull.output.cameras,
+    output:
+        views=directory(f"{run_dir()}/reference"),
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+    log:
+        f"{RESULTS}/logs/render_reference/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/render_reference/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    shell:
+        "{PY} render-reference {params.run} 2> {log}"
+
+
+rule reference_figure:
+    input:
+        dataset=dataset_input,
+        views=rules.render_reference.output.views,
+    output:
+        figure=report(
+            f"{run_dir()}/figures/subject_reference.png",
+            caption="../report/subject_reference.rst",
+            category="Reference",
+            subcategory="{dataset}",
+            labels={"views": "{views}", "resolution": "{resolution}"},
+        ),
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        title=lambda wc: f"{wc.dataset}: subject and aligned reference, {wc.views} views, {wc.resolution}^3",
+    log:
+        f"{RESULTS}/logs/reference_figure/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/reference_figure/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    shell:
+        "{PY} reference-figure {input.dataset} {params.run} --title '{params.title}' 2> {log}"
