@@ -327,6 +327,140 @@ def cmd_reference_figure(args) -> None:
     _info(f"figure {out}")
 
 
+def _read_aligned(run: Path):
+    V, F, _, attrs = io.read_mesh(run / "aligned.ply", field="aligned reference")
+    require("part" in attrs, run / "aligned.ply", "part", "a body-part label per vertex (from align_reference)")
+    return V, F, attrs["part"].astype(np.int64)
+
+
+def _read_reference_views(run: Path, cams):
+    parts, depths = [], []
+    for c in cams:
+        p = run / "reference" / f"{c.id}.npz"
+        require(p.is_file(), p, "(file)", "the reference rendering of this view (render_reference)")
+        with np.load(p) as z:
+            require(z["part"].shape == (c.height, c.width), p, "part", f"a {c.width}x{c.height} map")
+            parts.append(z["part"].astype(np.int64))
+            depths.append(z["depth"])
+    return parts, depths
+
+
+def cmd_divide(args) -> None:
+    """parts/<id>.png: each subject silhouette divided into the reference's body parts (0 = off, k + 1 = part k)."""
+    from avatar_steps import divide, reference
+
+    run = Path(args.run)
+    cams = io.read_cameras(run / "cameras.json")
+    masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
+    V, F, parts = _read_aligned(run)
+    hv, hf, _, _ = io.read_mesh(run / "hull_mesh.ply", field="hull mesh")
+    t = time.perf_counter()
+    maps = divide.subject_part_maps(cams, masks, hv, hf, divide.label_points(hv, V, parts))
+    elapsed = time.perf_counter() - t
+    out = Path(args.out) if args.out else run / "parts"
+    with io.atomic_path(out) as tmp:
+        tmp.mkdir(parents=True)
+        for c, m in zip(cams, maps):
+            io.write_png(tmp / f"{c.id}.png", (m.astype(np.int16) + 1).astype(np.uint8))
+            io.write_png(tmp / f"{c.id}_color.png",
+                         np.where((m >= 0)[..., None], reference.PART_COLORS[np.maximum(m, 0)], 0).astype(np.uint8))
+        io.write_json(tmp / "divide.json", {"views": [c.id for c in cams], "elapsed_s": elapsed})
+    _info(f"divided {len(cams)} silhouettes into body parts in {elapsed:.2f} s")
+
+
+def read_part_maps(folder: Path, cams):
+    maps = []
+    for c in cams:
+        p = folder / f"{c.id}.png"
+        import cv2
+
+        require(p.is_file(), p, "(file)", "a part map from divide_parts")
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        require(img is not None and img.shape == (c.height, c.width), p, "part map", f"a {c.width}x{c.height} PNG")
+        maps.append(img.astype(np.int64) - 1)
+    return maps
+
+
+def cmd_displace(args) -> None:
+    """avatar_<method>.ply (and avatar.ply): the reference reshaped to the subject's silhouettes."""
+    from avatar_steps import body, mapping
+
+    run = Path(args.run)
+    cams = io.read_cameras(run / "cameras.json")
+    V, F, parts = _read_aligned(run)
+    ref_parts, ref_depths = _read_reference_views(run, cams)
+    sub = read_part_maps(run / "parts", cams)
+    t = time.perf_counter()
+    res = mapping.reshape_paper(V, F, cams, ref_parts, ref_depths, sub, len(body.PARTS))
+    elapsed = time.perf_counter() - t
+    if not np.all(np.isfinite(res.vertices)):
+        raise InputError(run / "aligned.ply", "vertices", "a reshaped avatar without NaN (the mapping diverged)")
+    grey = np.full((len(V), 3), 200, np.uint8)
+    attrs = {"part": parts.astype(np.int32), "views_seen": res.seen.astype(np.int32)}
+    io.write_ply(run / f"avatar_{args.method}.ply", res.vertices, F, colors=grey, vertex_attributes=attrs)
+    io.write_ply(run / "avatar.ply", res.vertices, F, colors=grey, vertex_attributes=attrs)
+    io.write_json(run / f"avatar_{args.method}.json", {"method": args.method, "elapsed_s": elapsed,
+                                                      "seen_share": float((res.seen > 0).mean())})
+    _info(f"avatar ({args.method}): {len(V)} vertices, {(res.seen > 0).mean():.1%} seen, {elapsed * 1000:.0f} ms")
+
+
+def avatar_metrics(run: Path, ds: io.Dataset | None) -> dict:
+    """Surface distances to gt/mesh.ply of the aligned reference (before) and the avatar (after),
+    and the avatar's silhouette IoU per view against the masks."""
+    from avatar_steps import evaluate
+    from avatar_steps.reference import render_views, silhouette_iou
+
+    out = {}
+    if not (run / "avatar.ply").is_file():
+        return out
+    V, F, _, _ = io.read_mesh(run / "avatar.ply", field="avatar")
+    cams = io.read_cameras(run / "cameras.json")
+    views = render_views(V, F, np.zeros(len(V), np.int64), cams)
+    ious = {c.id: silhouette_iou(v.mask, io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)))
+            for c, v in zip(cams, views)}
+    out.update({"silhouette_iou_min": float(min(ious.values())), "silhouette_iou_mean": float(np.mean(list(ious.values()))),
+                "silhouette_iou": ious})
+    gt = None if ds is None else ds.root / "gt" / "mesh.ply"
+    if gt is not None and gt.is_file():
+        gv, gf, _, _ = io.read_mesh(gt, field="ground truth")
+        out.update(evaluate.surface_metrics(V, F, gv, gf))
+        if (run / "aligned.ply").is_file():
+            av, af, _, _ = io.read_mesh(run / "aligned.ply")
+            out.update({f"aligned_{k}": v for k, v in evaluate.surface_metrics(av, af, gv, gf).items()})
+    return out
+
+
+def cmd_avatar_figures(args) -> None:
+    """figures/parts_pair.png (figure 10), figures/avatar.png (figure 16), figures/error_map.png."""
+    from avatar_steps import evaluate, figures, reference
+    from avatar_steps.render import MeshRenderer
+
+    run = Path(args.run)
+    ds = io.Dataset(args.dataset)
+    cams = io.read_cameras(run / "cameras.json")
+    out = Path(args.out) if args.out else run / "figures"
+    name = args.title or run.name
+    sub = read_part_maps(run / "parts", cams)
+    ref_parts, _ = _read_reference_views(run, cams)
+    col = lambda m: np.where((m >= 0)[..., None], reference.PART_COLORS[np.maximum(m, 0)], 0).astype(np.uint8)  # noqa: E731
+    with io.atomic_path(out / "parts_pair.png") as tmp:
+        figures.side_by_side([col(m) for m in sub], [col(m) for m in ref_parts], [c.id for c in cams], tmp,
+                             title=f"{name}: subject (top) and reference (bottom) divided into body parts")
+    V, F, _, _ = io.read_mesh(run / "avatar.ply", field="avatar")
+    r = MeshRenderer(V, F, np.full((len(V), 3), 0.8))
+    shaded = [r.render(c).rgb for c in cams]
+    subj = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
+    with io.atomic_path(out / "avatar.png") as tmp:
+        figures.side_by_side(subj, shaded, [c.id for c in cams], tmp, title=f"{name}: subject and reconstructed avatar")
+    gt = ds.root / "gt" / "mesh.ply"
+    if gt.is_file():
+        gv, gf, _, _ = io.read_mesh(gt)
+        d = evaluate._distance_to(gv, gf, V)
+        with io.atomic_path(out / "error_map.png") as tmp:
+            figures.error_map(V, F, d, cams, tmp, title=f"{name}: avatar, distance to the truth")
+    _info(f"figures in {out}")
+
+
 def cmd_evaluate(args) -> None:
     """metrics.json of a run folder against the dataset's gt/ (timings only when there is none)."""
     run = Path(args.run)
@@ -341,7 +475,9 @@ def cmd_evaluate(args) -> None:
     if (run / "skeleton.json").is_file():
         metrics.update(skeleton_metrics(ds, io.read_json(run / "skeleton.json")["joints"]))
     metrics.update(reference_metrics(run, ds))
-    for name, stage in (("aligned.json", "align_reference"), ("reference/render.json", "render_reference")):
+    metrics.update(avatar_metrics(run, ds))
+    for name, stage in (("aligned.json", "align_reference"), ("reference/render.json", "render_reference"),
+                        ("parts/divide.json", "divide_parts"), ("avatar_paper.json", "displace")):
         if (run / name).is_file():
             timings[stage] = io.read_json(run / name).get("elapsed_s")
     timings["evaluate"] = time.perf_counter() - t
@@ -380,7 +516,7 @@ def skeleton_metrics(ds: io.Dataset, joints: dict) -> dict:
 
 
 def _summary(m: dict) -> str:
-    keys = [k for k in ("hull_iou", "hull_gt_covered", "mpjpe_m") if k in m]
+    keys = [k for k in ("hull_iou", "hull_gt_covered", "mpjpe_m", "surface_mean_m", "silhouette_iou_mean") if k in m]
     return "metrics: " + ", ".join(f"{k}={m[k]:.4f}" for k in keys) if keys else "metrics: no ground truth"
 
 
@@ -487,6 +623,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None)
     p.add_argument("--title", default=None)
     p.set_defaults(func=cmd_reference_figure)
+
+    p = sub.add_parser("divide", help="the subject's silhouettes divided into body parts (parts/<id>.png)")
+    p.add_argument("run")
+    p.add_argument("--out", default=None)
+    p.set_defaults(func=cmd_divide)
+
+    p = sub.add_parser("displace", help="the avatar: the reference reshaped by the 2D body-part mapping")
+    p.add_argument("run")
+    p.add_argument("--method", choices=["paper"], default="paper")
+    p.set_defaults(func=cmd_displace)
+
+    p = sub.add_parser("avatar-figures", help="figures 10 and 16 and the error map of a run")
+    p.add_argument("dataset")
+    p.add_argument("run")
+    p.add_argument("--out", default=None)
+    p.add_argument("--title", default=None)
+    p.set_defaults(func=cmd_avatar_figures)
 
     p = sub.add_parser("evaluate", help="metrics.json of a run folder against gt/")
     p.add_argument("dataset")

@@ -37,3 +37,47 @@ def hull_scores(hull: np.ndarray, truth: np.ndarray) -> dict:
         "hull_voxels": int(hull.sum()),
         "gt_voxels": int(truth.sum()),
     }
+
+
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
+    """``n`` points uniformly distributed by area on a triangle mesh (seeded)."""
+    rng = np.random.default_rng(seed)
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    f = rng.choice(len(faces), n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    w = np.stack([1 - s, s * (1 - r2), s * r2], axis=1)
+    return np.einsum("nk,nkd->nd", w, tri[f])
+
+
+def _distance_to(vertices, faces, points) -> np.ndarray:
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)),
+                        o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    return scene.compute_distance(o3d.core.Tensor(np.asarray(points, np.float32))).numpy().astype(np.float64)
+
+
+def surface_metrics(vertices, faces, truth_vertices, truth_faces, n: int = 100_000, seed: int = 0,
+                    threshold: float = 0.01) -> dict:
+    """Symmetric surface distances (metres) between a mesh and the truth, with Open3D.
+
+    Points are sampled uniformly by area on both surfaces; each is measured to
+    the other surface exactly (point to triangle). ``surface_mean_m``,
+    ``surface_p95_m``, ``surface_max_m`` pool both directions; ``fscore_1cm`` is
+    the harmonic mean of the shares within ``threshold`` each way.
+    """
+    a = sample_surface(vertices, faces, n, seed)
+    b = sample_surface(truth_vertices, truth_faces, n, seed + 1)
+    d_ab = _distance_to(truth_vertices, truth_faces, a)  # mesh -> truth (precision)
+    d_ba = _distance_to(vertices, faces, b)              # truth -> mesh (recall)
+    d = np.concatenate([d_ab, d_ba])
+    p, r = float((d_ab < threshold).mean()), float((d_ba < threshold).mean())
+    return {
+        "surface_mean_m": float(d.mean()),
+        "surface_p95_m": float(np.percentile(d, 95)),
+        "surface_max_m": float(d.max()),
+        "fscore_1cm": 2 * p * r / (p + r) if p + r > 0 else 0.0,
+    }

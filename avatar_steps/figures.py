@@ -103,3 +103,26 @@ def side_by_side(top: list, bottom: list, labels: list, path, title: str = "") -
     fig.tight_layout()
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def error_map(vertices, faces, distance_m, cameras, path, title: str = "", vmax_m: float = 0.03) -> None:
+    """The avatar coloured by each vertex's distance to the truth (mm), rendered from each camera."""
+    plt = _plt()
+    from avatar_steps.render import MeshRenderer
+
+    cmap = plt.get_cmap("viridis")
+    colors = cmap(np.clip(distance_m / vmax_m, 0, 1))[:, :3]
+    r = MeshRenderer(vertices, faces, colors)
+    imgs = [r.render(c, ambient=0.6).rgb for c in cameras]
+    n = len(imgs)
+    fig, axes = plt.subplots(1, n, figsize=(1.4 * n + 1.0, 3.4), squeeze=False)
+    for ax, img, c in zip(axes[0], imgs, cameras):
+        ax.imshow(img)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(c.id, fontsize=8)
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, vmax_m * 1000))
+    fig.colorbar(sm, ax=axes[0].tolist(), label="distance to truth (mm)", shrink=0.8)
+    fig.suptitle(title)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

@@ -11,6 +11,8 @@ rule evaluate:
         figures=rules.pose_figures.output.centroids,
         reference=rules.render_reference.output.views,
         reference_figure=rules.reference_figure.output.figure,
+        avatar=rules.displace.output.avatar,
+        avatar_figures=rules.avatar_figures.output.avatar,
     output:
         metrics=report(
             f"{run_dir()}/metrics.json",

@@ -1,0 +1,72 @@
+# Stage 7: the subject's silhouettes divided into body parts, the paper's 2D mapping per part,
+# unprojection and the mean over views: the avatar's shape; figures 10 and 16, the error map.
+
+
+rule divide_parts:
+    input:
+        aligned=rules.align_reference.output.aligned,
+        hull_mesh=rules.visual_hull.output.mesh,
+        masks=rules.visual_hull.output.masks,
+    output:
+        parts=directory(f"{run_dir()}/parts"),
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+    log:
+        f"{RESULTS}/logs/divide_parts/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/divide_parts/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    shell:
+        "{PY} divide {params.run} 2> {log}"
+
+
+rule displace:
+    input:
+        aligned=rules.align_reference.output.aligned,
+        reference=rules.render_reference.output.views,
+        parts=rules.divide_parts.output.parts,
+    output:
+        avatar=f"{run_dir()}/avatar.ply",
+        paper=f"{run_dir()}/avatar_paper.ply",
+        info=f"{run_dir()}/avatar_paper.json",
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+    log:
+        f"{RESULTS}/logs/displace/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/displace/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    shell:
+        "{PY} displace {params.run} --method paper 2> {log}"
+
+
+rule avatar_figures:
+    input:
+        dataset=dataset_input,
+        avatar=rules.displace.output.avatar,
+        parts=rules.divide_parts.output.parts,
+        reference=rules.render_reference.output.views,
+    output:
+        pair=report(f"{run_dir()}/figures/parts_pair.png", caption="../report/parts_pair.rst",
+                    category="Avatar", subcategory="{dataset}", labels={"figure": "body parts", "views": "{views}", "resolution": "{resolution}"}),
+        avatar=report(f"{run_dir()}/figures/avatar.png", caption="../report/avatar.rst",
+                      category="Avatar", subcategory="{dataset}", labels={"figure": "avatar", "views": "{views}", "resolution": "{resolution}"}),
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        title=lambda wc: f"{wc.dataset}, {wc.views} views, {wc.resolution}^3",
+    log:
+        f"{RESULTS}/logs/avatar_figures/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/avatar_figures/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    shell:
+        "{PY} avatar-figures {input.dataset} {params.run} --title '{params.title}' 2> {log}"
