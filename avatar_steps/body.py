@@ -48,6 +48,9 @@ PARTS = (
     "l_thigh", "r_thigh", "l_shin", "r_shin", "l_foot", "r_foot",
 )
 
+# Parts whose detail (fingers, toes) silhouettes cannot resolve: reshaped as a whole.
+RIGID_PARTS = ("l_hand", "r_hand", "l_foot", "r_foot")
+
 
 def bone_part(bone: str) -> str:
     """The body part (:data:`PARTS`) a MakeHuman bone belongs to."""

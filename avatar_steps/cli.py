@@ -391,7 +391,8 @@ def cmd_displace(args) -> None:
     ref_parts, ref_depths = _read_reference_views(run, cams)
     sub = read_part_maps(run / "parts", cams)
     t = time.perf_counter()
-    res = mapping.reshape_paper(V, F, cams, ref_parts, ref_depths, sub, len(body.PARTS))
+    rigid = [body.PARTS.index(p) for p in body.RIGID_PARTS] if args.smooth else []
+    res = mapping.reshape_paper(V, F, cams, ref_parts, ref_depths, sub, len(body.PARTS), args.smooth, rigid, parts)
     elapsed = time.perf_counter() - t
     if not np.all(np.isfinite(res.vertices)):
         raise InputError(run / "aligned.ply", "vertices", "a reshaped avatar without NaN (the mapping diverged)")
@@ -399,7 +400,7 @@ def cmd_displace(args) -> None:
     attrs = {"part": parts.astype(np.int32), "views_seen": res.seen.astype(np.int32)}
     io.write_ply(run / f"avatar_{args.method}.ply", res.vertices, F, colors=grey, vertex_attributes=attrs)
     io.write_ply(run / "avatar.ply", res.vertices, F, colors=grey, vertex_attributes=attrs)
-    io.write_json(run / f"avatar_{args.method}.json", {"method": args.method, "elapsed_s": elapsed,
+    io.write_json(run / f"avatar_{args.method}.json", {"method": args.method, "smooth": args.smooth, "elapsed_s": elapsed,
                                                       "seen_share": float((res.seen > 0).mean())})
     _info(f"avatar ({args.method}): {len(V)} vertices, {(res.seen > 0).mean():.1%} seen, {elapsed * 1000:.0f} ms")
 
@@ -632,6 +633,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("displace", help="the avatar: the reference reshaped by the 2D body-part mapping")
     p.add_argument("run")
     p.add_argument("--method", choices=["paper"], default="paper")
+    p.add_argument("--smooth", type=int, default=10,
+                   help="Laplacian smoothing steps of the merged displacement, hands and feet moved as a whole "
+                        "(0: the paper's plain mean, every vertex on its own)")
     p.set_defaults(func=cmd_displace)
 
     p = sub.add_parser("avatar-figures", help="figures 10 and 16 and the error map of a run")

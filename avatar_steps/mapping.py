@@ -89,6 +89,31 @@ def visible_vertices(cam, vertices: np.ndarray, depth_map: np.ndarray, tol: floa
     return idx, uv[idx], z[idx]
 
 
+def _adjacency(faces: np.ndarray, n: int):
+    import scipy.sparse as sp
+
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    A = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    return ((A + A.T) > 0).astype(float)
+
+
+def smooth_field(faces: np.ndarray, values: np.ndarray, iterations: int, weight: float = 0.5) -> np.ndarray:
+    """Laplacian smoothing of a per-vertex field (n, k): each step moves a value halfway to its
+    neighbours' mean. Keeps thin, crowded parts (fingers, toes) from folding into each other
+    when neighbouring vertices were mapped from different views."""
+    if iterations <= 0:
+        return values
+    import scipy.sparse as sp
+
+    A = _adjacency(faces, len(values))
+    deg = np.asarray(A.sum(1)).ravel()
+    M = sp.diags(1.0 / np.maximum(deg, 1)) @ A
+    out = values.copy()
+    for _ in range(iterations):
+        out = (1 - weight) * out + weight * (M @ out)
+    return out
+
+
 def harmonic_fill(faces: np.ndarray, n: int, known: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Values (n, k) on a mesh: given where ``known``, harmonic (graph Laplacian) elsewhere."""
     import scipy.sparse as sp
@@ -98,9 +123,7 @@ def harmonic_fill(faces: np.ndarray, n: int, known: np.ndarray, values: np.ndarr
     unknown = ~known
     if not unknown.any() or not known.any():
         return out
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    A = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    A = ((A + A.T) > 0).astype(float)
+    A = _adjacency(faces, n)
     L = sp.diags(np.asarray(A.sum(1)).ravel()) - A
     ui = np.nonzero(unknown)[0]
     ki = np.nonzero(known)[0]
@@ -120,7 +143,8 @@ class Reshaped:
     per_view: list          # per view: (vertex indices, mapped world points)
 
 
-def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_maps, n_parts: int) -> Reshaped:
+def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_maps, n_parts: int,
+                  smooth_iterations: int = 10, rigid_parts=(), parts=None) -> Reshaped:
     """The paper's method: map, unproject at the same depth, average over views.
 
     Parameters
@@ -129,6 +153,11 @@ def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_
     cameras : the views.
     ref_parts_maps, ref_depths : per view, the reference's part id (-1 off) and depth maps.
     subject_maps : per view, the subject's part id map (-1 off).
+    smooth_iterations : Laplacian smoothing steps of the displacement after the merge (0 = the
+        paper's plain mean).
+    rigid_parts, parts : part ids that move as a whole (their vertices' mean displacement), and
+        the part of each vertex: hands and feet, whose fingers and toes the silhouettes cannot
+        resolve, keep their shape instead of folding.
     """
     n = len(vertices)
     acc = np.zeros((n, 3))
@@ -161,4 +190,9 @@ def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_
     disp = np.zeros((n, 3))
     disp[seen] = acc[seen] / cnt[seen, None] - vertices[seen]
     disp = harmonic_fill(faces, n, seen, disp)
+    for k in rigid_parts:
+        sel = parts == k
+        if sel.any():
+            disp[sel] = disp[sel].mean(axis=0)
+    disp = smooth_field(faces, disp, smooth_iterations)
     return Reshaped(vertices + disp, cnt, per_view)

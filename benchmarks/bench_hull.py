@@ -139,6 +139,23 @@ def main():
           f"(silhouette, parts, depth): {t_ref * 1000:.1f} ms")
     rows.append({"resolution": 0, "method": "render_reference_view", "median_s": t_ref, "ratio_to_cpu_sweep": float("nan"),
                  "views": 1, "image": f"{cams[0].width}x{cams[0].height}"})
+    # The geometry stage (paper method), 8 views: divide the silhouettes, then map, unproject, merge.
+    from avatar_steps import body, divide, mapping
+
+    hv, hf = hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
+    ref_views = reference.render_views(al.vertices, al.faces, al.parts, cams)
+    rigid = [body.PARTS.index(p) for p in body.RIGID_PARTS]
+    t_div = median_time(lambda: divide.subject_part_maps(cams, masks, hv, hf, divide.label_points(hv, al.vertices, al.parts)),
+                        args.repeats)
+    sub = divide.subject_part_maps(cams, masks, hv, hf, divide.label_points(hv, al.vertices, al.parts))
+    t_disp = median_time(lambda: mapping.reshape_paper(al.vertices, al.faces, cams, [v.part for v in ref_views],
+                                                       [v.depth for v in ref_views], sub, len(body.PARTS), 10, rigid,
+                                                       al.parts), args.repeats)
+    print(f"geometry stage, {len(cams)} views: divide_parts {t_div * 1000:.1f} ms, displace (map, unproject, "
+          f"merge) {t_disp * 1000:.1f} ms, together {(t_div + t_disp) * 1000:.1f} ms")
+    for name, v in (("divide_parts", t_div), ("displace", t_disp)):
+        rows.append({"resolution": 128, "method": name, "median_s": v, "ratio_to_cpu_sweep": float("nan"),
+                     "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}"})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
