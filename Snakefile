@@ -23,6 +23,7 @@ include: "workflow/rules/hull.smk"
 include: "workflow/rules/pose.smk"
 include: "workflow/rules/reference.smk"
 include: "workflow/rules/reshape.smk"
+include: "workflow/rules/color.smk"
 include: "workflow/rules/evaluate.smk"
 
 

@@ -27,7 +27,7 @@ def cmd_render(args) -> None:
     from avatar_steps import synthetic
 
     spec_path = Path(args.spec)
-    spec = synthetic.parse_spec(io.read_yaml(spec_path), spec_path)
+    spec = synthetic.parse_spec(io.read_yaml(spec_path), spec_path, heldout=args.heldout)
     t = time.perf_counter()
     ds = synthetic.render_spec(spec)
     synthetic.write_dataset(ds, spec, Path(args.out), spec_path)
@@ -382,27 +382,150 @@ def read_part_maps(folder: Path, cams):
 
 
 def cmd_displace(args) -> None:
-    """avatar_<method>.ply (and avatar.ply): the reference reshaped to the subject's silhouettes."""
+    """avatar_paper.ply (the paper's mapping), avatar_refined.ply (its outline snapped onto the
+    silhouettes) and avatar.ply (the one whose silhouettes match the masks better)."""
     from avatar_steps import body, mapping
+    from avatar_steps.reference import render_views, silhouette_iou
 
     run = Path(args.run)
     cams = io.read_cameras(run / "cameras.json")
+    masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
     V, F, parts = _read_aligned(run)
     ref_parts, ref_depths = _read_reference_views(run, cams)
     sub = read_part_maps(run / "parts", cams)
-    t = time.perf_counter()
     rigid = [body.PARTS.index(p) for p in body.RIGID_PARTS] if args.smooth else []
-    res = mapping.reshape_paper(V, F, cams, ref_parts, ref_depths, sub, len(body.PARTS), args.smooth, rigid, parts)
-    elapsed = time.perf_counter() - t
-    if not np.all(np.isfinite(res.vertices)):
-        raise InputError(run / "aligned.ply", "vertices", "a reshaped avatar without NaN (the mapping diverged)")
+    t = time.perf_counter()
+    res = mapping.reshape_paper(V, F, cams, ref_parts, ref_depths, sub, len(body.PARTS), args.smooth, rigid, parts,
+                                merge=args.merge)
+    t_paper = time.perf_counter() - t
+    candidates = {"paper": res.vertices}
+    t = time.perf_counter()
+    if args.refine > 0:
+        candidates["refined"] = mapping.refine_silhouettes(res.vertices, F, cams, masks, args.refine,
+                                                           rigid_parts=rigid, parts=parts)
+    t_refine = time.perf_counter() - t
+    scores = {}
+    for name, X in candidates.items():
+        if not np.all(np.isfinite(X)):
+            raise InputError(run / "aligned.ply", "vertices", f"a reshaped avatar without NaN ({name} diverged)")
+        views = render_views(X, F, parts, cams)
+        scores[name] = float(np.mean([silhouette_iou(v.mask, m) for v, m in zip(views, masks)]))
+    best = max(scores, key=scores.get)
     grey = np.full((len(V), 3), 200, np.uint8)
     attrs = {"part": parts.astype(np.int32), "views_seen": res.seen.astype(np.int32)}
-    io.write_ply(run / f"avatar_{args.method}.ply", res.vertices, F, colors=grey, vertex_attributes=attrs)
-    io.write_ply(run / "avatar.ply", res.vertices, F, colors=grey, vertex_attributes=attrs)
-    io.write_json(run / f"avatar_{args.method}.json", {"method": args.method, "smooth": args.smooth, "elapsed_s": elapsed,
-                                                      "seen_share": float((res.seen > 0).mean())})
-    _info(f"avatar ({args.method}): {len(V)} vertices, {(res.seen > 0).mean():.1%} seen, {elapsed * 1000:.0f} ms")
+    for name, X in candidates.items():
+        io.write_ply(run / f"avatar_{name}.ply", X, F, colors=grey, vertex_attributes=attrs)
+    io.write_ply(run / "avatar_shape.ply", candidates[best], F, colors=grey, vertex_attributes=attrs)
+    io.write_json(run / "avatar_paper.json", {
+        "method": "paper", "merge": args.merge, "smooth": args.smooth, "refine": args.refine,
+        "elapsed_s": t_paper, "refine_s": t_refine, "seen_share": float((res.seen > 0).mean()),
+        "silhouette_iou_mean": scores, "avatar": best})
+    _info(f"avatar: {len(V)} vertices, {(res.seen > 0).mean():.1%} seen; silhouette IoU "
+          + ", ".join(f"{k} {v:.3f}" for k, v in scores.items()) + f" -> avatar_shape.ply = {best}")
+
+
+def cmd_color(args) -> None:
+    """avatar.ply: the avatar's shape with a colour per vertex from the input images."""
+    from avatar_steps import color
+
+    run = Path(args.run)
+    ds = io.Dataset(args.dataset)
+    cams = io.read_cameras(run / "cameras.json")
+    V, F, _, attrs = io.read_mesh(run / "avatar_shape.ply", field="avatar shape")
+    masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
+    images = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
+    t = time.perf_counter()
+    rgb, seen = color.vertex_colors(V, F, cams, images, masks)
+    elapsed = time.perf_counter() - t
+    io.write_ply(run / "avatar.ply", V, F, colors=rgb, vertex_attributes={**attrs, "colour_views": seen.astype(np.int32)})
+    io.write_json(run / "color.json", {"elapsed_s": elapsed, "coloured_share": float((seen > 0).mean())})
+    _info(f"coloured {len(V)} vertices from {len(cams)} views ({(seen > 0).mean():.1%} seen) in {elapsed * 1000:.0f} ms")
+
+
+def cmd_export(args) -> None:
+    """avatar.glb: the coloured avatar skinned to the HAnim skeleton (glTF 2.0, Y up, metres)."""
+    from avatar_steps import export, reference
+
+    run = Path(args.run)
+    V, F, C, _ = io.read_mesh(run / "avatar.ply", field="avatar")
+    require(C is not None, run / "avatar.ply", "colors", "per-vertex RGB (from the color stage)")
+    info = io.read_json(run / "aligned.json")
+    joints = info["joints"]
+    missing = [j for j in export.JOINT_ORDER if j not in joints]
+    require(not missing, run / "aligned.json", f"joints.{missing[0] if missing else ''}", "present")
+    map_faces = map_bary = None
+    if info.get("faces") and info["faces"] != len(__import__("avatar_steps.body", fromlist=["x"])._rig()[2]):
+        ref = reference.make_reference(info.get("shape"), info["faces"])
+        require(len(ref.vertices) == len(V), run / "avatar.ply", "vertices", "the aligned reference's vertex count")
+        map_faces, map_bary = ref.map_faces, ref.map_bary
+    jn, w = export.skin_weights(map_faces, map_bary)
+    require(len(jn) == len(V), run / "avatar.ply", "vertices", f"{len(jn)} vertices, as the reference body")
+    parents = export.hanim_parents()
+    names = export.JOINT_ORDER
+    av = export.SkinnedAvatar(V, F, C, names, np.array([joints[n] for n in names]),
+                              [names.index(parents[n]) if parents[n] else -1 for n in names], jn, w)
+    export.write_glb(run / "avatar.glb", av)
+    _info(f"avatar.glb: {len(V)} vertices, {len(names)} joints")
+
+
+def cmd_animate(args) -> None:
+    """Pose avatar.glb (both arms raised, the left knee bent) and render it beside its rest pose."""
+    from scipy.spatial.transform import Rotation
+
+    from avatar_steps import export, figures
+    from avatar_steps.cameras import turntable_cameras
+    from avatar_steps.render import MeshRenderer
+
+    path = Path(args.glb)
+    require(path.is_file(), path, "(file)", "an avatar.glb from the export stage")
+    try:
+        av, ibm, _ = export.read_glb(path)
+    except Exception as e:
+        raise InputError(path, "(file)", f"a skinned glTF binary written by the export stage ({e})") from None
+    rot = {
+        "l_shoulder": Rotation.from_euler("z", args.arms, degrees=True).as_matrix(),
+        "r_shoulder": Rotation.from_euler("z", -args.arms, degrees=True).as_matrix(),
+        "l_knee": Rotation.from_euler("x", args.knee, degrees=True).as_matrix(),
+        "l_hip": Rotation.from_euler("x", -args.knee / 2, degrees=True).as_matrix(),
+    }
+    posed, _ = export.pose_vertices(av, ibm, rot)
+    c = av.vertices.mean(0)
+    cams = turntable_cameras([20, 80], 3.2, 1.0, float(c[1]), 256, 512, 560.0)
+    cams = [type(k)(k.id, k.width, k.height, k.K, k.R, k.R @ np.array([-c[0], 0, -c[2]]) + k.t) for k in cams]
+    imgs = []
+    for V in (av.vertices, posed):
+        r = MeshRenderer(V, av.faces, av.colors)
+        imgs.append([r.render(k, ambient=0.7).rgb for k in cams])
+        r.release()
+    with io.atomic_path(args.out) as tmp:
+        figures.side_by_side([imgs[0][0], imgs[0][1]], [imgs[1][0], imgs[1][1]], ["front", "side"], tmp,
+                             title="avatar.glb at rest and re-posed", rows=("rest", "re-posed"))
+    moved = np.linalg.norm(posed - av.vertices, axis=1)
+    _info(f"animated {path}: vertices moved up to {moved.max():.2f} m; {args.out}")
+
+
+def image_metrics(prefix: str, V, F, colors, cams, ds: io.Dataset, masks=None) -> dict:
+    """PSNR (union of both silhouettes, and the subject's pixels) and silhouette IoU of the
+    coloured avatar against a dataset's views (its images, plates and true silhouettes)."""
+    from avatar_steps import color
+    from avatar_steps.reference import render_views, silhouette_iou
+    from avatar_steps.render import MeshRenderer
+
+    imgs = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
+    plates = [io.read_image(ds.background_path(c.id), (c.width, c.height)) for c in cams]
+    if masks is None:
+        masks = [io.read_mask(ds.root / "gt" / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
+    r = MeshRenderer(V, F, colors)
+    union, subj, ious = [], [], []
+    for c, img, plate, m in zip(cams, imgs, plates, masks):
+        g = r.render(c, shade=False)
+        comp = np.where(g.mask[..., None], g.rgb, plate)
+        union.append(color.psnr(comp, img, g.mask | m))
+        subj.append(color.psnr(comp, img, m))
+        ious.append(silhouette_iou(g.mask, m))
+    r.release()
+    return {f"{prefix}_psnr_db": float(np.mean(union)), f"{prefix}_psnr_subject_db": float(np.mean(subj)),
+            f"{prefix}_silhouette_iou": float(np.mean(ious))}
 
 
 def avatar_metrics(run: Path, ds: io.Dataset | None) -> dict:
@@ -425,9 +548,14 @@ def avatar_metrics(run: Path, ds: io.Dataset | None) -> dict:
     if gt is not None and gt.is_file():
         gv, gf, _, _ = io.read_mesh(gt, field="ground truth")
         out.update(evaluate.surface_metrics(V, F, gv, gf))
-        if (run / "aligned.ply").is_file():
-            av, af, _, _ = io.read_mesh(run / "aligned.ply")
-            out.update({f"aligned_{k}": v for k, v in evaluate.surface_metrics(av, af, gv, gf).items()})
+        for name, prefix in (("aligned.ply", "aligned"), ("avatar_paper.ply", "paper")):
+            if (run / name).is_file():
+                av, af, _, _ = io.read_mesh(run / name)
+                out.update({f"{prefix}_{k}": v for k, v in evaluate.surface_metrics(av, af, gv, gf).items()})
+    _, _, C, _ = io.read_mesh(run / "avatar.ply")
+    if C is not None and ds is not None and all(ds.background_path(c.id) for c in cams):
+        masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
+        out.update(image_metrics("input", V, F, C, cams, ds, masks))
     return out
 
 
@@ -452,7 +580,8 @@ def cmd_avatar_figures(args) -> None:
     shaded = [r.render(c).rgb for c in cams]
     subj = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
     with io.atomic_path(out / "avatar.png") as tmp:
-        figures.side_by_side(subj, shaded, [c.id for c in cams], tmp, title=f"{name}: subject and reconstructed avatar")
+        figures.side_by_side(subj, shaded, [c.id for c in cams], tmp, title=f"{name}: subject and reconstructed avatar",
+                             rows=("subject", "avatar"))
     gt = ds.root / "gt" / "mesh.ply"
     if gt.is_file():
         gv, gf, _, _ = io.read_mesh(gt)
@@ -477,8 +606,15 @@ def cmd_evaluate(args) -> None:
         metrics.update(skeleton_metrics(ds, io.read_json(run / "skeleton.json")["joints"]))
     metrics.update(reference_metrics(run, ds))
     metrics.update(avatar_metrics(run, ds))
+    if args.heldout and (run / "avatar.ply").is_file():
+        held = io.Dataset(args.heldout)
+        V, F, C, _ = io.read_mesh(run / "avatar.ply")
+        m = image_metrics("heldout", V, F, C, held.cameras(), held)
+        metrics.update({"heldout_psnr_db": m["heldout_psnr_db"], "heldout_psnr_subject_db": m["heldout_psnr_subject_db"],
+                        "heldout_silhouette_iou": m["heldout_silhouette_iou"], "heldout_views": len(held.view_ids)})
     for name, stage in (("aligned.json", "align_reference"), ("reference/render.json", "render_reference"),
-                        ("parts/divide.json", "divide_parts"), ("avatar_paper.json", "displace")):
+                        ("parts/divide.json", "divide_parts"), ("avatar_paper.json", "displace"),
+                        ("color.json", "color")):
         if (run / name).is_file():
             timings[stage] = io.read_json(run / name).get("elapsed_s")
     timings["evaluate"] = time.perf_counter() - t
@@ -579,6 +715,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("render", help="render a synthetic dataset from a spec")
     p.add_argument("spec")
     p.add_argument("out")
+    p.add_argument("--heldout", action="store_true",
+                   help="render the views halfway between the spec's own (views no reconstruction sees)")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("segment", help="silhouettes of every view by background subtraction")
@@ -632,7 +770,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("displace", help="the avatar: the reference reshaped by the 2D body-part mapping")
     p.add_argument("run")
-    p.add_argument("--method", choices=["paper"], default="paper")
+    p.add_argument("--merge", choices=["mean", "lsq"], default="mean",
+                   help="merge of the views: the paper's mean, or least squares on the planes normal to the sight")
+    p.add_argument("--refine", type=int, default=4,
+                   help="iterations snapping the outline onto the silhouettes after the mapping (0: none)")
     p.add_argument("--smooth", type=int, default=10,
                    help="Laplacian smoothing steps of the merged displacement, hands and feet moved as a whole "
                         "(0: the paper's plain mean, every vertex on its own)")
@@ -650,7 +791,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run")
     p.add_argument("--out", default=None)
     p.add_argument("--resolution", type=int, default=None)
+    p.add_argument("--heldout", default=None, help="a dataset of views the reconstruction never saw")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("color", help="avatar.ply: per-vertex colour from the input images")
+    p.add_argument("dataset")
+    p.add_argument("run")
+    p.set_defaults(func=cmd_color)
+
+    p = sub.add_parser("export", help="avatar.glb: the skinned, coloured avatar (glTF 2.0)")
+    p.add_argument("run")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("animate", help="re-pose avatar.glb (arms raised, a knee bent) and render it")
+    p.add_argument("glb")
+    p.add_argument("out")
+    p.add_argument("--arms", type=float, default=80.0, help="degrees both arms are raised")
+    p.add_argument("--knee", type=float, default=60.0, help="degrees the left knee is bent")
+    p.set_defaults(func=cmd_animate)
 
     p = sub.add_parser("reconstruct", help="the whole pipeline in one process")
     p.add_argument("dataset")

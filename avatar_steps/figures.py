@@ -85,11 +85,12 @@ def slice_ellipses(centroids: np.ndarray, orientation: np.ndarray, alpha: np.nda
     plt.close(fig)
 
 
-def side_by_side(top: list, bottom: list, labels: list, path, title: str = "") -> None:
+def side_by_side(top: list, bottom: list, labels: list, path, title: str = "",
+                 rows=("subject", "reference")) -> None:
     """Figure 15: one column per view, the subject's image above, the reference's parts below."""
     plt = _plt()
     n = len(top)
-    fig, axes = plt.subplots(2, n, figsize=(1.4 * n, 5.6), squeeze=False)
+    fig, axes = plt.subplots(2, n, figsize=(max(1.4 * n, 4.0), 5.6), squeeze=False)
     for k in range(n):
         for r, img in enumerate((top[k], bottom[k])):
             ax = axes[r, k]
@@ -97,9 +98,9 @@ def side_by_side(top: list, bottom: list, labels: list, path, title: str = "") -
             ax.set_xticks([])
             ax.set_yticks([])
         axes[0, k].set_title(labels[k], fontsize=8)
-    axes[0, 0].set_ylabel("subject")
-    axes[1, 0].set_ylabel("reference")
-    fig.suptitle(title)
+    axes[0, 0].set_ylabel(rows[0])
+    axes[1, 0].set_ylabel(rows[1])
+    fig.suptitle(title, fontsize=9 if n < 4 else 12)
     fig.tight_layout()
     fig.savefig(path, dpi=150)
     plt.close(fig)

@@ -144,7 +144,7 @@ class Reshaped:
 
 
 def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_maps, n_parts: int,
-                  smooth_iterations: int = 10, rigid_parts=(), parts=None) -> Reshaped:
+                  smooth_iterations: int = 10, rigid_parts=(), parts=None, merge: str = "mean") -> Reshaped:
     """The paper's method: map, unproject at the same depth, average over views.
 
     Parameters
@@ -155,6 +155,10 @@ def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_
     subject_maps : per view, the subject's part id map (-1 off).
     smooth_iterations : Laplacian smoothing steps of the displacement after the merge (0 = the
         paper's plain mean).
+    merge : ``mean`` (the paper: each vertex at the mean of its mapped positions) or ``lsq``:
+        the 3D displacement that best explains every view's in-plane move (least squares on the
+        planes normal to the lines of sight), which a mean dilutes when one view moves a
+        vertex and another, seeing it edge-on, cannot.
     rigid_parts, parts : part ids that move as a whole (their vertices' mean displacement), and
         the part of each vertex: hands and feet, whose fingers and toes the silhouettes cannot
         resolve, keep their shape instead of folding.
@@ -162,6 +166,8 @@ def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_
     n = len(vertices)
     acc = np.zeros((n, 3))
     cnt = np.zeros(n, int)
+    normal_eq = np.zeros((n, 3, 3))
+    rhs = np.zeros((n, 3))
     per_view = []
     for cam, rp, rd, sm in zip(cameras, ref_parts_maps, ref_depths, subject_maps):
         idx, uv, z = visible_vertices(cam, vertices, rd)
@@ -183,12 +189,25 @@ def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_
             mi, mx = np.concatenate(moved_i), np.concatenate(moved_x)
             np.add.at(acc, mi, mx)
             np.add.at(cnt, mi, 1)
+            if merge == "lsq":
+                ray = vertices[mi] - cam.center
+                ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+                Pk = np.eye(3)[None] - ray[:, :, None] * ray[:, None, :]
+                np.add.at(normal_eq, mi, Pk)
+                np.add.at(rhs, mi, np.einsum("nij,nj->ni", Pk, mx - vertices[mi]))
             per_view.append((mi, mx))
         else:
             per_view.append((np.zeros(0, int), np.zeros((0, 3))))
     seen = cnt > 0
     disp = np.zeros((n, 3))
-    disp[seen] = acc[seen] / cnt[seen, None] - vertices[seen]
+    if merge == "lsq":
+        # A small ridge keeps the direction no view constrains (along a lone view's sight) still.
+        A = normal_eq[seen] + 1e-3 * np.eye(3)[None]
+        disp[seen] = np.linalg.solve(A, rhs[seen][..., None])[..., 0]
+    elif merge == "mean":
+        disp[seen] = acc[seen] / cnt[seen, None] - vertices[seen]
+    else:
+        raise ValueError(f"unknown merge {merge!r} (mean or lsq)")
     disp = harmonic_fill(faces, n, seen, disp)
     for k in rigid_parts:
         sel = parts == k
@@ -196,3 +215,86 @@ def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_
             disp[sel] = disp[sel].mean(axis=0)
     disp = smooth_field(faces, disp, smooth_iterations)
     return Reshaped(vertices + disp, cnt, per_view)
+
+
+def signed_distance(mask: np.ndarray) -> np.ndarray:
+    """Signed distance (pixels) to a silhouette's outline at its pixels' edges: > 0 outside."""
+    import cv2
+
+    m = mask.astype(np.uint8)
+    d_out = cv2.distanceTransform(1 - m, cv2.DIST_L2, 5)  # outside pixels: to the nearest inside centre
+    d_in = cv2.distanceTransform(m, cv2.DIST_L2, 5)       # inside pixels: to the nearest outside centre
+    return np.where(mask, -(d_in - 0.5), d_out - 0.5).astype(np.float32)
+
+
+def _sample(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.remap(img, uv[:, 0].astype(np.float32).reshape(-1, 1), uv[:, 1].astype(np.float32).reshape(-1, 1),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+
+
+def refine_silhouettes(vertices, faces, cameras, masks, iterations: int = 4, band_px: float = 2.0,
+                       max_step_px: float = 3.0, smooth_iterations: int = 4, rigid_parts=(), parts=None):
+    """Snap the avatar's outline onto the silhouettes, view by view (beyond the paper).
+
+    In each view, the vertices on the rendered avatar's outline (within ``band_px`` of it)
+    move in the image plane, at their own depth, along the silhouette's distance gradient
+    by the signed distance to the silhouette's outline (at most ``max_step_px``); the
+    moves of all views are merged by least squares on the planes normal to the lines of
+    sight, smoothed over the mesh, and applied; repeated ``iterations`` times.
+    """
+    from avatar_steps.render import MeshRenderer
+
+    V = np.asarray(vertices, float).copy()
+    n = len(V)
+    sdfs = [signed_distance(m) for m in masks]
+    grads = []
+    for s in sdfs:
+        gy, gx = np.gradient(s)
+        grads.append((gx.astype(np.float32), gy.astype(np.float32)))
+    for _ in range(iterations):
+        r = MeshRenderer(V, faces)
+        normal_eq = np.zeros((n, 3, 3))
+        rhs = np.zeros((n, 3))
+        for cam, sdf, (gx, gy) in zip(cameras, sdfs, grads):
+            g = r.render(cam, shade=False)
+            own = signed_distance(g.mask)
+            uv, z = cam.project(V)
+            ok = (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] <= cam.height - 1)
+            idx = np.nonzero(ok)[0]
+            on_outline = np.abs(_sample(own, uv[idx])) < band_px
+            idx = idx[on_outline]
+            if len(idx) == 0:
+                continue
+            # Only the front of the outline: the vertex must not be hidden behind the avatar.
+            p = np.clip(np.floor(uv[idx] + 0.5).astype(int), 0, [cam.width - 1, cam.height - 1])
+            d = g.depth[p[:, 1], p[:, 0]]
+            idx = idx[~(z[idx] > d + 0.02)]
+            q = uv[idx]
+            s = _sample(sdf, q)
+            gvec = np.stack([_sample(gx, q), _sample(gy, q)], axis=1)
+            gn = np.linalg.norm(gvec, axis=1, keepdims=True)
+            good = gn[:, 0] > 1e-3
+            idx, q, s, gvec, gn = idx[good], q[good], s[good], gvec[good], gn[good]
+            step = -np.clip(s, -max_step_px, max_step_px)[:, None] * gvec / gn
+            target = unproject(cam, q + step, z[idx])
+            ray = V[idx] - cam.center
+            ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+            Pk = np.eye(3)[None] - ray[:, :, None] * ray[:, None, :]
+            np.add.at(normal_eq, idx, Pk)
+            np.add.at(rhs, idx, np.einsum("nij,nj->ni", Pk, target - V[idx]))
+        r.release()
+        moved = np.trace(normal_eq, axis1=1, axis2=2) > 0
+        disp = np.zeros((n, 3))
+        disp[moved] = np.linalg.solve(normal_eq[moved] + 1e-3 * np.eye(3)[None], rhs[moved][..., None])[..., 0]
+        for k in rigid_parts:
+            sel = parts == k
+            if sel.any():
+                disp[sel] = disp[sel].mean(axis=0)
+        # Spread the outline's moves to the vertices around them (the others weigh nothing).
+        w = moved.astype(float)[:, None]
+        num = smooth_field(faces, disp * w, smooth_iterations)
+        den = smooth_field(faces, w, smooth_iterations)
+        V += np.where(den > 1e-6, num / np.maximum(den, 1e-6), 0.0) * np.minimum(1.0, den * 4)
+    return V

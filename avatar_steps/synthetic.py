@@ -42,10 +42,16 @@ class Spec:
     noise_sigma: float
     light_dir: tuple
     ambient: float
+    heldout: bool = False
 
 
-def parse_spec(data: dict, path) -> Spec:
-    """Validate a spec (``workflow/schemas/synthetic.schema.yaml``) and fill defaults."""
+def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
+    """Validate a spec (``workflow/schemas/synthetic.schema.yaml``) and fill defaults.
+
+    ``heldout``: the cameras halfway between the spec's own (same ring, angles shifted by
+    half a step, ids ``heldout_NN``), for views that no reconstruction saw; the subject,
+    background and noise are the same, with a different noise draw.
+    """
     from avatar_steps.io import validate
 
     validate(data, "synthetic.schema.yaml", path)
@@ -65,13 +71,20 @@ def parse_spec(data: dict, path) -> Spec:
         n = cam["count"]
         angles = [cam.get("start_deg", 0.0) + i * 360.0 / n for i in range(n)]
     pp = cam.get("principal_point")
+    ids = None
+    if heldout:
+        a = sorted(a % 360 for a in angles)
+        gaps = [((a[(i + 1) % len(a)] - a[i]) % 360) or 360 for i in range(len(a))]
+        angles = [a[i] + gaps[i] / 2 for i in range(len(a))]
+        ids = [f"heldout_{i:02d}" for i in range(len(angles))]
     cams = turntable_cameras(
         angles, cam["distance_m"], cam["height_m"], cam.get("target_height_m", 0.85),
-        img["width"], img["height"], cam["focal_px"], principal_point=pp,
+        img["width"], img["height"], cam["focal_px"], principal_point=pp, ids=ids,
     )
     light = data.get("lighting", {})
     return Spec(
-        name=data["name"], seed=int(data.get("seed", 0)), shape=shape, pose=dict(subj.get("pose", {})),
+        name=data["name"] + ("_heldout" if heldout else ""), seed=int(data.get("seed", 0)), heldout=heldout,
+        shape=shape, pose=dict(subj.get("pose", {})),
         yaw_deg=float(subj.get("yaw_deg", 0.0)), clothing=clothing, texture=float(subj.get("texture", 0.04)),
         cameras=cams, background=dict(data.get("background", {"kind": "gradient"})),
         noise_sigma=float(data.get("noise", {}).get("sigma", 1.5)),
@@ -137,6 +150,8 @@ def render_spec(spec: Spec) -> RenderedDataset:
     rng = np.random.default_rng(spec.seed)
     b = body_mod.make_body(spec.shape, spec.pose, spec.yaw_deg)
     colors = vertex_colors(b.parts, spec.clothing, spec.texture, rng)
+    if spec.heldout:  # the same subject, its own noise
+        rng = np.random.default_rng([spec.seed, 1])
     r = MeshRenderer(b.vertices, b.faces, colors, b.parts)
     images, plates, masks = [], [], []
     for cam in spec.cameras:

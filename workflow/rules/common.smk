@@ -1,5 +1,6 @@
 # Paths and targets. Outputs: {results}/{dataset}/v{views}_r{resolution}/ (CONVENTIONS.md).
 import os
+import re
 import sys
 
 RESULTS = config.get("results", "results")
@@ -9,7 +10,8 @@ DATASETS = {d["name"]: d for d in config["datasets"]}
 
 
 wildcard_constraints:
-    dataset="[A-Za-z0-9_-]+",
+    # Only the config's datasets: "wolf_heldout" (held-out views) is not a dataset of its own.
+    dataset="|".join(re.escape(name) for name in DATASETS),
     views=r"\d+",
     resolution=r"\d+",
 
@@ -22,6 +24,12 @@ def dataset_dir(name):
 
 def dataset_input(wildcards):
     return dataset_dir(wildcards.dataset)
+
+
+def heldout_input(wildcards):
+    """Synthetic sets get held-out views rendered from their spec; given datasets have none."""
+    d = DATASETS[wildcards.dataset]
+    return [f"{RESULTS}/datasets/{wildcards.dataset}_heldout"] if "spec" in d else []
 
 
 def run_dir(dataset="{dataset}", views="{views}", resolution="{resolution}"):

@@ -11,8 +11,11 @@ rule evaluate:
         figures=rules.pose_figures.output.centroids,
         reference=rules.render_reference.output.views,
         reference_figure=rules.reference_figure.output.figure,
-        avatar=rules.displace.output.avatar,
+        avatar=rules.color.output.avatar,
         avatar_figures=rules.avatar_figures.output.avatar,
+        glb=rules.export.output.glb,
+        animated=rules.animate.output.figure,
+        heldout=heldout_input,
     output:
         metrics=report(
             f"{run_dir()}/metrics.json",
@@ -23,6 +26,7 @@ rule evaluate:
         ),
     params:
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        heldout=lambda wc: f"--heldout {RESULTS}/datasets/{wc.dataset}_heldout" if "spec" in DATASETS[wc.dataset] else "",
     log:
         f"{RESULTS}/logs/evaluate/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -32,4 +36,5 @@ rule evaluate:
         mem_mb=lambda wc: 1000 + int(wc.resolution) ** 3 * 16 // 2**20,
         runtime=10,
     shell:
-        "{PY} evaluate {input.dataset} {params.run} --resolution {wildcards.resolution} 2> {log}"
+        "{PY} evaluate {input.dataset} {params.run} --resolution {wildcards.resolution} "
+        "{params.heldout} 2> {log}"

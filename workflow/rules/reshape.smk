@@ -29,8 +29,9 @@ rule displace:
         reference=rules.render_reference.output.views,
         parts=rules.divide_parts.output.parts,
     output:
-        avatar=f"{run_dir()}/avatar.ply",
+        shape=f"{run_dir()}/avatar_shape.ply",
         paper=f"{run_dir()}/avatar_paper.ply",
+        refined=f"{run_dir()}/avatar_refined.ply",
         info=f"{run_dir()}/avatar_paper.json",
     params:
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
@@ -43,13 +44,13 @@ rule displace:
         mem_mb=1500,
         runtime=10,
     shell:
-        "{PY} displace {params.run} --method paper 2> {log}"
+        "{PY} displace {params.run} 2> {log}"
 
 
 rule avatar_figures:
     input:
         dataset=dataset_input,
-        avatar=rules.displace.output.avatar,
+        avatar=f"{run_dir()}/avatar.ply",  # the coloured avatar (rule color)
         parts=rules.divide_parts.output.parts,
         reference=rules.render_reference.output.views,
     output:

@@ -1,0 +1,79 @@
+# Stage 8: colour from the input images, the skinned glTF export, the animation check, and the
+# held-out views of synthetic sets (rendered from the spec, never seen by the reconstruction).
+
+
+rule color:
+    input:
+        dataset=dataset_input,
+        shape=rules.displace.output.shape,
+        masks=rules.visual_hull.output.masks,
+    output:
+        avatar=f"{run_dir()}/avatar.ply",
+        info=f"{run_dir()}/color.json",
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+    log:
+        f"{RESULTS}/logs/color/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/color/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=10,
+    shell:
+        "{PY} color {input.dataset} {params.run} 2> {log}"
+
+
+rule export:
+    input:
+        avatar=rules.color.output.avatar,
+        aligned=rules.align_reference.output.info,
+    output:
+        glb=f"{run_dir()}/avatar.glb",
+    params:
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+    log:
+        f"{RESULTS}/logs/export/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/export/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2500,
+        runtime=10,
+    shell:
+        "{PY} export {params.run} 2> {log}"
+
+
+rule animate:
+    input:
+        glb=rules.export.output.glb,
+    output:
+        figure=report(f"{run_dir()}/figures/animated.png", caption="../report/animated.rst",
+                      category="Avatar", subcategory="{dataset}", labels={"figure": "animated", "views": "{views}", "resolution": "{resolution}"}),
+    log:
+        f"{RESULTS}/logs/animate/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/animate/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    shell:
+        "{PY} animate {input.glb} {output.figure} 2> {log}"
+
+
+rule render_heldout:
+    input:
+        spec=lambda wc: DATASETS[wc.dataset]["spec"],
+    output:
+        dataset=directory(f"{RESULTS}/datasets/{{dataset}}_heldout"),
+    log:
+        f"{RESULTS}/logs/render_heldout/{{dataset}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/render_heldout/{{dataset}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    shell:
+        "{PY} render {input.spec} {output.dataset} --heldout 2> {log}"
