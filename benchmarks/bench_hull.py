@@ -156,6 +156,19 @@ def main():
     for name, v in (("divide_parts", t_div), ("displace", t_disp)):
         rows.append({"resolution": 128, "method": name, "median_s": v, "ratio_to_cpu_sweep": float("nan"),
                      "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}"})
+    # Colouring the avatar from 8 views (depth tests, weights, bilinear samples, harmonic fill).
+    from avatar_steps import color
+
+    shape = mapping.reshape_paper(al.vertices, al.faces, cams, [v.part for v in ref_views], [v.depth for v in ref_views],
+                                  sub, len(body.PARTS), 10, rigid, al.parts).vertices
+    t_refine = median_time(lambda: mapping.refine_silhouettes(shape, al.faces, cams, masks, 4, rigid_parts=rigid,
+                                                              parts=al.parts), 3)
+    t_col = median_time(lambda: color.vertex_colors(shape, al.faces, cams, ds.images, masks), args.repeats)
+    print(f"silhouette refinement (4 iterations, {len(cams)} views): {t_refine * 1000:.0f} ms; "
+          f"colouring {len(cams)} views: {t_col * 1000:.1f} ms")
+    for name, v in (("refine_silhouettes", t_refine), ("color", t_col)):
+        rows.append({"resolution": 128, "method": name, "median_s": v, "ratio_to_cpu_sweep": float("nan"),
+                     "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}"})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
