@@ -2,7 +2,7 @@
 VENV := .venv
 PY := $(VENV)/bin/python
 CORES ?= 2
-CONFIG ?= config/config.yaml
+CONFIG ?= config/paper.yaml
 
 .PHONY: setup reproduce test test-fast bench clean
 
@@ -11,6 +11,7 @@ setup:
 
 reproduce: setup
 	$(VENV)/bin/snakemake --cores $(CORES) --configfile $(CONFIG) --workflow-profile workflow/profiles/default
+	$(VENV)/bin/snakemake --cores 1 --configfile $(CONFIG) --report results/report.html
 
 test: setup
 	$(PY) -m pytest -q tests

@@ -25,6 +25,7 @@ include: "workflow/rules/reference.smk"
 include: "workflow/rules/reshape.smk"
 include: "workflow/rules/color.smk"
 include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -35,10 +36,49 @@ def cmd_render(args) -> None:
 
 
 def load_views(dataset: io.Dataset, views: int | None):
-    """The dataset's cameras with their images and plates (checked), ``views`` taken evenly."""
-    cams = dataset.cameras()
+    """The dataset's cameras (given, or roughly calibrated from its turntable block), ``views``
+    of them taken evenly."""
+    cams, _ = dataset_cameras(dataset)
     idx = io.select_views(len(cams), views)
     return [cams[i] for i in idx]
+
+
+def view_sizes(dataset: io.Dataset):
+    """(id, width, height) of every view: from cameras.json, else the turntable block or the image."""
+    if (dataset.root / "cameras.json").is_file():
+        return [(c.id, c.width, c.height) for c in dataset.cameras()]
+    tt = dataset.meta.get("turntable")
+    require(tt is not None, dataset.root / "cameras.json", "(file)",
+            "cameras.json, or a turntable block in dataset.yaml (CONVENTIONS.md)")
+    require(len(tt["angles_deg"]) == len(dataset.view_ids), dataset.meta_path, "turntable.angles_deg",
+            f"one angle per view ({len(dataset.view_ids)} views, {len(tt['angles_deg'])} angles)")
+    if "image_size" in tt:
+        w, h = tt["image_size"]
+    else:
+        img = io.read_image(dataset.image_path(dataset.view_ids[0]), field="image")
+        h, w = img.shape[:2]
+    return [(v, int(w), int(h)) for v in dataset.view_ids]
+
+
+def dataset_cameras(dataset: io.Dataset, masks=None):
+    """(cameras, calibration info): cameras.json when the set has it, else the rough turntable
+    calibration (which measures the subject in ``masks`` when no focal length is given)."""
+    if (dataset.root / "cameras.json").is_file():
+        return dataset.cameras(), {"source": "cameras.json"}
+    from avatar_steps import calibrate
+
+    sizes = view_sizes(dataset)
+    if masks is None:
+        from types import SimpleNamespace
+
+        stub = [SimpleNamespace(id=v, width=w, height=h) for v, w, h in sizes]
+        masks = segment_views(dataset, stub, _segment_params(None))
+    _, w, h = sizes[0]
+    try:
+        cams, info = calibrate.rough_cameras(dataset.meta["turntable"], [v for v, _, _ in sizes], masks, w, h)
+    except ValueError as e:
+        raise InputError(dataset.meta_path, "turntable", str(e)) from None
+    return cams, {"source": "turntable", **info}
 
 
 def segment_views(dataset: io.Dataset, cams, params):
@@ -71,24 +111,56 @@ def _segment_params(args):
     from avatar_steps.silhouette import SegmentParams
 
     p = SegmentParams()
+    if args is None:
+        return p
     if getattr(args, "threshold", None) is not None:
         p = SegmentParams(threshold=args.threshold, lightness_weight=p.lightness_weight)
     return p
 
 
 def cmd_segment(args) -> None:
-    """Silhouettes of every view of a dataset: OUT/masks/<id>.png, OUT/cameras.json, OUT/segment.json."""
+    """Silhouettes of every view of a dataset: OUT/masks/<id>.png and OUT/segment.json."""
+    from types import SimpleNamespace
+
     ds = io.Dataset(args.dataset)
     t = time.perf_counter()
-    cams = load_views(ds, None)
-    masks = segment_views(ds, cams, _segment_params(args))
+    views = [SimpleNamespace(id=v, width=w, height=h) for v, w, h in view_sizes(ds)]
+    masks = segment_views(ds, views, _segment_params(args))
     elapsed = time.perf_counter() - t
     out = Path(args.out)
-    _write_masks(out / "masks", cams, masks)
-    io.write_cameras(out / "cameras.json", cams)
+    _write_masks(out / "masks", views, masks)
     io.write_json(out / "segment.json", {"dataset": str(ds.root), "timings_s": {"segment": elapsed},
-                                         "foreground_px": {c.id: int(m.sum()) for c, m in zip(cams, masks)}})
-    _info(f"segmented {len(cams)} views of {ds.name} in {elapsed:.2f} s")
+                                         "views": [v.id for v in views],
+                                         "foreground_px": {v.id: int(m.sum()) for v, m in zip(views, masks)}})
+    _info(f"segmented {len(views)} views of {ds.name} in {elapsed:.2f} s")
+
+
+def cmd_calibrate(args) -> None:
+    """OUT/cameras.json: the dataset's cameras, or the rough turntable calibration; OUT/calibration.json."""
+    ds = io.Dataset(args.dataset)
+    seg = Path(args.silhouettes)
+    sizes = view_sizes(ds)
+    masks = [io.read_mask(seg / "masks" / f"{v}.png", (w, h)) for v, w, h in sizes]
+    t = time.perf_counter()
+    cams, info = dataset_cameras(ds, masks)
+    info["elapsed_s"] = time.perf_counter() - t
+    truth = ds.root / "gt" / "cameras.json"
+    if info["source"] == "turntable" and truth.is_file():
+        from avatar_steps.calibrate import calibration_error
+
+        by_id = {c.id: c for c in io.read_cameras(truth)}
+        pts = None
+        if (ds.root / "gt" / "mesh.ply").is_file():
+            pts = io.read_mesh(ds.root / "gt" / "mesh.ply")[0][::10]
+        info["error"] = calibration_error(cams, [by_id[c.id] for c in cams], pts)
+    io.write_cameras(seg / "cameras.json", cams)
+    io.write_json(seg / "calibration.json", info)
+    msg = f"cameras of {ds.name}: {info['source']}"
+    if "focal_px" in info:
+        msg += f", focal {info['focal_px']:.1f} px ({info['focal_source']})"
+    if "error" in info:
+        msg += f"; against the truth: reprojection {info['error'].get('reprojection_px_rms_mean', float('nan')):.1f} px rms"
+    _info(msg)
 
 
 def _write_masks(folder: Path, cams, masks) -> None:
@@ -127,7 +199,8 @@ def cmd_hull(args) -> None:
 
 def _carve(hull, cams, masks, args):
     try:
-        return hull.visual_hull(cams, masks, args.resolution, backend=args.backend, conservative=args.conservative)
+        return hull.visual_hull(cams, masks, args.resolution, backend=args.backend, conservative=args.conservative,
+                                margin_px=args.margin)
     except ValueError as e:
         raise InputError("(silhouettes and cameras)", "visual_hull", str(e)) from None
 
@@ -158,6 +231,7 @@ def pose_stage(occ, grid):
     from avatar_steps import skeleton, slicing
 
     t = time.perf_counter()
+    occ, _ = skeleton.main_body(occ, grid.voxel_size)
     sl = slicing.track_blobs(slicing.slice_volume(occ, grid), grid.voxel_size)
     extra = slicing.reslice_discontinuities(occ, grid, sl)
     t_slices = time.perf_counter() - t
@@ -179,14 +253,16 @@ def _skeleton_or_fail(sk, run: Path):
 
 def cmd_slices(args) -> None:
     """slices.json of a run folder: every blob of every slice, tracks and discontinuities."""
-    from avatar_steps import slicing
+    from avatar_steps import skeleton, slicing
 
     run = Path(args.run)
     occ, grid = _load_hull_grid(run)
     t = time.perf_counter()
+    occ, phantoms = skeleton.main_body(occ, grid.voxel_size)
     sl = slicing.track_blobs(slicing.slice_volume(occ, grid), grid.voxel_size)
     extra = slicing.reslice_discontinuities(occ, grid, sl)
     data = slicing.slices_to_json(sl, extra)
+    data["phantom_parts_litres"] = phantoms
     data["elapsed_s"] = time.perf_counter() - t
     io.write_json(run / "slices.json", data)
     _info(f"{len(sl)} blobs in {len(set(sl.index.tolist()))} Y slices, {int(sl.track.max()) + 1} tracks, "
@@ -606,10 +682,25 @@ def cmd_evaluate(args) -> None:
         metrics.update(skeleton_metrics(ds, io.read_json(run / "skeleton.json")["joints"]))
     metrics.update(reference_metrics(run, ds))
     metrics.update(avatar_metrics(run, ds))
+    truth = ds.root / "gt" / "cameras.json"
+    if not (ds.root / "cameras.json").is_file() and truth.is_file():
+        from avatar_steps.calibrate import calibration_error
+
+        used = io.read_cameras(run / "cameras.json")
+        by_id = {c.id: c for c in io.read_cameras(truth)}
+        pts = io.read_mesh(ds.root / "gt" / "mesh.ply")[0][::10] if (ds.root / "gt" / "mesh.ply").is_file() else None
+        err = calibration_error(used, [by_id[c.id] for c in used], pts)
+        metrics.update({"calibration_rotation_deg_max": err["rotation_deg_max"], "calibration_centre_m_max": err["centre_m_max"],
+                        "calibration_focal_rel_max": err["focal_rel_max"]})
+        if "reprojection_px_rms_mean" in err:
+            metrics["calibration_reprojection_px"] = err["reprojection_px_rms_mean"]
     if args.heldout and (run / "avatar.ply").is_file():
         held = io.Dataset(args.heldout)
         V, F, C, _ = io.read_mesh(run / "avatar.ply")
-        m = image_metrics("heldout", V, F, C, held.cameras(), held)
+        # Held-out views are judged with their true cameras (gt/ of a captured-style set).
+        truth = held.root / "gt" / "cameras.json"
+        held_cams = held.cameras() if (held.root / "cameras.json").is_file() else io.read_cameras(truth)
+        m = image_metrics("heldout", V, F, C, held_cams, held)
         metrics.update({"heldout_psnr_db": m["heldout_psnr_db"], "heldout_psnr_subject_db": m["heldout_psnr_subject_db"],
                         "heldout_silhouette_iou": m["heldout_silhouette_iou"], "heldout_views": len(held.view_ids)})
     for name, stage in (("aligned.json", "align_reference"), ("reference/render.json", "render_reference"),
@@ -665,9 +756,17 @@ def cmd_reconstruct(args) -> None:
     ds = io.Dataset(args.dataset)
     timings = {}
     t = time.perf_counter()
-    cams = load_views(ds, args.views)
-    masks = segment_views(ds, cams, _segment_params(args))
+    from types import SimpleNamespace
+
+    views = [SimpleNamespace(id=v, width=w, height=h) for v, w, h in view_sizes(ds)]
+    all_masks = segment_views(ds, views, _segment_params(args))
     timings["segment"] = time.perf_counter() - t
+    t = time.perf_counter()
+    cams_all, _ = dataset_cameras(ds, all_masks)
+    timings["calibrate"] = time.perf_counter() - t
+    idx = io.select_views(len(cams_all), args.views)
+    cams = [cams_all[i] for i in idx]
+    masks = [all_masks[i] for i in idx]
     t = time.perf_counter()
     h = _carve(hull, cams, masks, args)
     timings["visual_hull"] = time.perf_counter() - t
@@ -689,6 +788,31 @@ def cmd_reconstruct(args) -> None:
     _info(f"{ds.name}: {len(cams)} views, {args.resolution}^3 -> {out}; " + _summary(metrics))
 
 
+def cmd_aggregate(args) -> None:
+    """summary.csv / summary.md, paper_table.md and the plots of many runs' metrics.json."""
+    from avatar_steps import aggregate
+
+    rows = []
+    pat = re.compile(r"(?P<dataset>[^/]+)/v(?P<views>\d+)_r(?P<resolution>\d+)/metrics\.json$")
+    it = args.metrics
+    try:
+        from tqdm import tqdm
+
+        it = tqdm(args.metrics, desc="aggregate", unit="run", file=sys.stderr, disable=None)
+    except ImportError:  # pragma: no cover
+        pass
+    for p in it:
+        m = pat.search(Path(p).as_posix())
+        require(m is not None, p, "(path)", "a run's metrics.json under DATASET/vVIEWS_rRESOLUTION/")
+        rows.append(aggregate.row_of(m["dataset"], int(m["views"]), int(m["resolution"]), io.read_json(p)))
+    rows.sort(key=lambda r: (r["dataset"], r["views"], r["resolution"]))
+    out = Path(args.out)
+    aggregate.write_table(rows, out / "summary.csv", out / "summary.md")
+    aggregate.paper_table(rows, out / "paper_table.md")
+    aggregate.plots(rows, out / "plots")
+    _info(f"aggregated {len(rows)} runs into {out}")
+
+
 def cmd_validate_config(args) -> None:
     """Check a workflow config against workflow/schemas/config.schema.yaml."""
     data = io.read_yaml(args.config)
@@ -706,6 +830,8 @@ def _add_hull_args(p):
     p.add_argument("--views", type=int, default=None, help="use K views taken evenly (default: all)")
     p.add_argument("--backend", choices=["cpu", "gl"], default="cpu", help="plane-sweep backend")
     p.add_argument("--conservative", action="store_true", help="test whole voxel footprints (hull contains the subject)")
+    p.add_argument("--margin", type=int, default=0,
+                   help="grow the silhouettes by N pixels before carving (for a rough calibration)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -724,6 +850,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out")
     p.add_argument("--threshold", type=float, default=None, help="colour difference threshold (Lab units)")
     p.set_defaults(func=cmd_segment)
+
+    p = sub.add_parser("calibrate", help="cameras.json of a dataset: given, or from its turntable block")
+    p.add_argument("dataset")
+    p.add_argument("silhouettes", help="the segment folder (masks/); cameras.json is written there")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("hull", help="visual hull by the plane sweep")
     p.add_argument("silhouettes", help="a segment folder: masks/ and cameras.json")
@@ -816,6 +947,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_hull_args(p)
     p.add_argument("--threshold", type=float, default=None)
     p.set_defaults(func=cmd_reconstruct)
+
+    p = sub.add_parser("aggregate", help="one table and the plots of many runs' metrics.json")
+    p.add_argument("out", help="folder for summary.csv, summary.md, paper_table.md and plots/")
+    p.add_argument("metrics", nargs="+")
+    p.set_defaults(func=cmd_aggregate)
 
     p = sub.add_parser("validate-config", help="check a workflow config against its schema")
     p.add_argument("config")

@@ -383,6 +383,7 @@ def visual_hull(
     conservative: bool = False,
     grid: Grid | None = None,
     fill: bool = True,
+    margin_px: int = 0,
 ) -> Hull:
     """Carve the visual hull of ``masks`` seen by ``cameras``.
 
@@ -394,6 +395,8 @@ def visual_hull(
     conservative : test each voxel's whole footprint instead of its centre.
     grid : a given box instead of the silhouettes' box.
     fill : apply 3D hole filling.
+    margin_px : grow every silhouette by this many pixels before carving, to tolerate a rough
+        calibration (a few pixels of reprojection error would otherwise carve thin limbs away).
     """
     if len(cameras) != len(masks) or not cameras:
         raise ValueError("need one mask per camera and at least one view")
@@ -402,6 +405,11 @@ def visual_hull(
             raise ValueError(f"view {c.id}: mask {m.shape[::-1]} differs from camera {c.width}x{c.height}")
         if not m.any():
             raise ValueError(f"view {c.id}: empty silhouette")
+    if margin_px > 0:
+        import cv2
+
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+        masks = [cv2.dilate(m.astype(np.uint8), k) > 0 for m in masks]
     if grid is None:
         lo, hi = silhouette_box(cameras, masks)
         grid = make_grid(lo, hi, resolution)

@@ -82,6 +82,15 @@ def write_png(path, image: np.ndarray) -> None:
             raise OSError(f"{path}: could not write image")
 
 
+def write_jpeg(path, image: np.ndarray, quality: int = 90) -> None:
+    """Write an RGB (H, W, 3) uint8 image as JPEG."""
+    import cv2
+
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]):
+            raise OSError(f"{path}: could not write image")
+
+
 def write_ply(path, vertices, faces=None, colors=None, vertex_attributes=None) -> None:
     """Write a mesh (or point cloud) as binary PLY through trimesh.
 

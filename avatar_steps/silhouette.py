@@ -26,24 +26,43 @@ class SegmentParams:
         Radii of the opening (removes speckle) and closing (bridges gaps), pixels.
     hole_px : int
         Holes smaller than this many pixels are filled.
+    keep_fraction : float
+        Components at least this fraction of the largest are kept too (a body that the
+        threshold cut in two at a belt of background-like colour).
     """
 
     threshold: float = 12.0
     lightness_weight: float = 0.5
     open_px: int = 1
     close_px: int = 1
-    hole_px: int = 64
+    hole_px: int = 300
+    keep_fraction: float = 0.15
+
+
+def match_exposure(image: np.ndarray, plate: np.ndarray) -> np.ndarray:
+    """The plate scaled by the image's exposure: the median ratio over the pixels where the two
+    agree best (the background), so that a plate shot a little brighter or darker still fits."""
+    a = image.astype(np.float32).mean(axis=2) + 1.0
+    b = plate.astype(np.float32).mean(axis=2) + 1.0
+    r = a / b
+    close = np.abs(np.log(r)) < np.quantile(np.abs(np.log(r)), 0.5)
+    gain = float(np.median(r[close])) if close.any() else 1.0
+    return np.clip(plate.astype(np.float32) * gain, 0, 255).astype(np.uint8)
 
 
 def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: float = 0.5) -> np.ndarray:
-    """Per-pixel difference (H, W) float32 of two RGB uint8 images in weighted CIELAB."""
+    """Per-pixel difference (H, W) float32 of two RGB uint8 images in weighted CIELAB.
+
+    Only a darkening is down-weighted by ``lightness_weight``: shading and shadows darken the
+    background, they never brighten it, so a pixel brighter than its plate counts fully.
+    """
     import cv2
 
     a = cv2.cvtColor(image, cv2.COLOR_RGB2LAB).astype(np.float32)
     b = cv2.cvtColor(plate, cv2.COLOR_RGB2LAB).astype(np.float32)
     # 8-bit Lab stores L in 0..255 for 0..100; rescale so that all three channels are Lab units.
     d = a - b
-    d[..., 0] *= (100.0 / 255.0) * lightness_weight
+    d[..., 0] *= (100.0 / 255.0) * np.where(d[..., 0] < 0, lightness_weight, 1.0)
     return np.sqrt((d * d).sum(axis=2))
 
 
@@ -52,7 +71,7 @@ def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = Segmen
     import cv2
     from skimage.morphology import remove_small_holes
 
-    d = color_difference(image, plate, params.lightness_weight)
+    d = color_difference(image, match_exposure(image, plate), params.lightness_weight)
     fg = (d > params.threshold).astype(np.uint8)
     if params.open_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.open_px + 1,) * 2)
@@ -60,19 +79,21 @@ def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = Segmen
     if params.close_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.close_px + 1,) * 2)
         fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, k)
-    return clean_mask(fg.astype(bool), params.hole_px)
+    return clean_mask(fg.astype(bool), params.hole_px, params.keep_fraction)
 
 
-def clean_mask(mask: np.ndarray, hole_px: int = 64) -> np.ndarray:
-    """Keep the largest 8-connected component and fill holes under ``hole_px`` pixels."""
+def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15) -> np.ndarray:
+    """Keep the largest 8-connected component (and those at least ``keep_fraction`` of it);
+    fill holes under ``hole_px`` pixels."""
     import cv2
     from skimage.morphology import remove_small_holes
 
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     if n <= 1:
         return np.zeros(mask.shape, bool)
-    keep = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    out = lab == keep
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = 1 + np.nonzero(areas >= keep_fraction * areas.max())[0]
+    out = np.isin(lab, keep)
     if hole_px > 0:
         out = remove_small_holes(out, max_size=hole_px)
     return out

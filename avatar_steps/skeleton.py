@@ -318,6 +318,27 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     return Skeleton(joints, LIMBS, boundaries, parts, F, H)
 
 
+PHANTOM_FRACTION = 0.10
+
+
+def main_body(occupancy: np.ndarray, vs: float) -> tuple[np.ndarray, list]:
+    """The hull without its phantom volumes: detached parts under :data:`PHANTOM_FRACTION` of
+    the largest part's volume (with a few views, the silhouettes' cones also meet where no body
+    is). Returns the cleaned occupancy and the volumes (litres) removed."""
+    from scipy.ndimage import label
+
+    lab, n = label(occupancy, structure=np.ones((3, 3, 3), bool))
+    if n <= 1:
+        return occupancy, []
+    vol = np.bincount(lab.ravel())[1:] * vs ** 3
+    main = vol.max()
+    small = np.nonzero(vol < PHANTOM_FRACTION * main)[0]
+    keep = np.ones(n + 1, bool)
+    keep[0] = False
+    keep[small + 1] = False
+    return keep[lab], sorted((float(v * 1000) for v in vol[small]), reverse=True)
+
+
 def _check_one_body(occupancy: np.ndarray, vs: float) -> None:
     """Refuse a hull made of several separate bodies (two people, a stray object)."""
     from scipy.ndimage import label

@@ -43,6 +43,9 @@ class Spec:
     light_dir: tuple
     ambient: float
     heldout: bool = False
+    capture: dict | None = None        # captured-style rendering (see :func:`render_spec`)
+    nominal: list | None = None        # the turntable's nominal cameras (what a user would measure)
+    target_height_m: float = 0.85
 
 
 def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
@@ -82,6 +85,24 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
         img["width"], img["height"], cam["focal_px"], principal_point=pp, ids=ids,
     )
     light = data.get("lighting", {})
+    capture = data.get("capture")
+    nominal = None
+    if capture is not None:
+        # The cameras are where the turntable's nominal numbers put them, give or take a
+        # rough set-up: each true camera is jittered (seeded), and only the nominal numbers
+        # reach dataset.yaml.
+        nominal = cams
+        jit = capture.get("jitter", {})
+        jr = np.random.default_rng([int(data.get("seed", 0)), 2, 1 if heldout else 0])
+        true_cams = []
+        for a in angles:
+            d = cam["distance_m"] + jr.normal(0, jit.get("distance_m", 0.0))
+            h = cam["height_m"] + jr.normal(0, jit.get("height_m", 0.0))
+            th = a + jr.normal(0, jit.get("angle_deg", 0.0))
+            f = cam["focal_px"] * (1 + jr.normal(0, jit.get("focal", 0.0)))
+            true_cams.append(turntable_cameras([th], d, h, cam.get("target_height_m", 0.85), img["width"], img["height"],
+                                               f, principal_point=pp)[0])
+        cams = [type(c)(n.id, c.width, c.height, c.K, c.R, c.t) for c, n in zip(true_cams, nominal)]
     return Spec(
         name=data["name"] + ("_heldout" if heldout else ""), seed=int(data.get("seed", 0)), heldout=heldout,
         shape=shape, pose=dict(subj.get("pose", {})),
@@ -89,6 +110,7 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
         cameras=cams, background=dict(data.get("background", {"kind": "gradient"})),
         noise_sigma=float(data.get("noise", {}).get("sigma", 1.5)),
         light_dir=tuple(light.get("direction", (0.3, 0.8, 0.5))), ambient=float(light.get("ambient", 0.35)),
+        capture=capture, nominal=nominal, target_height_m=float(cam.get("target_height_m", 0.85)),
     )
 
 
@@ -130,7 +152,19 @@ def background_image(cam: Camera, bg: dict, rng: np.random.Generator) -> np.ndar
         small = rng.random((max(2, h * octave // max(h, w)), max(2, w * octave // max(h, w)))).astype(np.float32)
         acc += amp * cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
     a = np.clip(acc, 0, 1)[..., None]
-    return c1 * (1 - a) + c2 * a
+    out = c1 * (1 - a) + c2 * a
+    if kind == "clutter":
+        # A room: furniture-like boxes of random colours over the textured wall, a floor below.
+        floor = int(h * rng.uniform(0.80, 0.86))
+        out[floor:] = out[floor:] * 0.8 + 0.2 * np.asarray(bg.get("floor", [110, 100, 90]), float) / 255.0
+        for _ in range(int(bg.get("objects", 9))):
+            bw, bh = int(rng.uniform(0.08, 0.35) * w), int(rng.uniform(0.05, 0.3) * h)
+            x0, y0 = int(rng.uniform(-0.1, 1.0) * w), int(rng.uniform(0.05, 0.9) * h)
+            # Furniture: muted greys and browns around the wall's own tone.
+            colour = np.clip(c1 * rng.uniform(0.55, 1.25) + rng.normal(0, 0.05, 3), 0, 1)
+            out[max(0, y0):max(0, y0 + bh), max(0, x0):max(0, x0 + bw)] = colour
+        out = cv2.GaussianBlur(out, (0, 0), 0.8)
+    return out
 
 
 @dataclass
@@ -153,18 +187,36 @@ def render_spec(spec: Spec) -> RenderedDataset:
     if spec.heldout:  # the same subject, its own noise
         rng = np.random.default_rng([spec.seed, 1])
     r = MeshRenderer(b.vertices, b.faces, colors, b.parts)
+    cap = spec.capture or {}
+    shadow = None
+    if cap.get("shadow", 0) > 0:
+        # The body flattened onto the floor along the light: its soft shadow.
+        L = np.asarray(spec.light_dir, float)
+        L = L / np.linalg.norm(L)
+        flat = b.vertices - np.outer(b.vertices[:, 1] / max(L[1], 0.2), L)
+        flat[:, 1] = 0.001
+        shadow = MeshRenderer(flat, b.faces)
     images, plates, masks = [], [], []
     for cam in spec.cameras:
         out = r.render(cam, light_dir=spec.light_dir, ambient=spec.ambient)
         bg = background_image(cam, spec.background, rng)
         fg = out.rgb.astype(np.float64) / 255.0
-        img = np.where(out.mask[..., None], fg, bg)
+        shot_bg = bg
+        if shadow is not None:
+            import cv2
+
+            sm = shadow.render(cam, shade=False).mask.astype(np.float32)
+            sm = cv2.GaussianBlur(sm, (0, 0), float(cap.get("shadow_blur_px", 5.0)))
+            shot_bg = bg * (1 - float(cap["shadow"]) * sm[..., None])
+        img = np.where(out.mask[..., None], fg, shot_bg)
         img = img * 255.0 + spec.noise_sigma * rng.standard_normal(img.shape)
-        plate = bg * 255.0 + spec.noise_sigma * rng.standard_normal(bg.shape)
+        plate = bg * 255.0 * float(cap.get("exposure", 1.0)) + spec.noise_sigma * rng.standard_normal(bg.shape)
         images.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
         plates.append(np.clip(np.rint(plate), 0, 255).astype(np.uint8))
         masks.append(out.mask)
     r.release()
+    if shadow is not None:
+        shadow.release()
     return RenderedDataset(spec.cameras, images, plates, masks, b, colors)
 
 
@@ -176,18 +228,48 @@ def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) ->
     with io.atomic_path(out) as tmp:
         tmp.mkdir(parents=True)
         ids = [c.id for c in ds.cameras]
-        meta = {"name": spec.name, "kind": "synthetic", "views": ids,
-                "notes": f"rendered by avatar_steps from {spec_path or 'a spec'} (seed {spec.seed})"}
         import yaml
 
+        captured = spec.capture is not None
+        meta = {"name": spec.name, "kind": "captured" if captured else "synthetic", "views": ids,
+                "notes": f"rendered by avatar_steps from {spec_path or 'a spec'} (seed {spec.seed})"
+                         + ("; captured-style: rough turntable numbers only, true cameras in gt/" if captured else "")}
+        if captured:
+            meta["turntable"] = turntable_block(spec, ds)
+        else:
+            io.write_cameras(tmp / "cameras.json", ds.cameras)
         (tmp / "dataset.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
-        io.write_cameras(tmp / "cameras.json", ds.cameras)
+        quality = int(spec.capture.get("jpeg_quality", 0)) if captured else 0
         for c, img, plate, m in zip(ds.cameras, ds.images, ds.backgrounds, ds.masks):
-            io.write_png(tmp / "images" / f"{c.id}.png", img)
-            io.write_png(tmp / "backgrounds" / f"{c.id}.png", plate)
+            if quality:
+                io.write_jpeg(tmp / "images" / f"{c.id}.jpg", img, quality)
+                io.write_jpeg(tmp / "backgrounds" / f"{c.id}.jpg", plate, quality)
+            else:
+                io.write_png(tmp / "images" / f"{c.id}.png", img)
+                io.write_png(tmp / "backgrounds" / f"{c.id}.png", plate)
             io.write_mask(tmp / "gt" / "masks" / f"{c.id}.png", m)
         io.write_ply(tmp / "gt" / "mesh.ply", ds.body.vertices, ds.body.faces,
                      colors=np.rint(ds.colors * 255).astype(np.uint8))
         io.write_json(tmp / "gt" / "joints.json", {"joints": ds.body.joints})
         io.write_json(tmp / "gt" / "parts.json", {"parts": list(body_mod.PARTS), "labels": ds.body.parts})
         io.write_cameras(tmp / "gt" / "cameras.json", ds.cameras)
+
+
+def turntable_block(spec: Spec, ds: RenderedDataset) -> dict:
+    """What a turntable capture records (CONVENTIONS.md): nominal distance, camera height,
+    the subject's measured height (to the centimetre) and the angles; the focal length only
+    when the spec says it is known."""
+    n = spec.nominal
+    c0 = n[0]
+    centre = c0.center
+    head = ds.body.vertices[ds.body.parts == body_mod.PARTS.index("head")]
+    block = {
+        "distance_m": round(float(np.hypot(centre[0], centre[2])), 3),
+        "camera_height_m": round(float(centre[1]), 3),
+        "subject_height_m": round(float(head[:, 1].max()), 2),
+        "angles_deg": [round(float(np.degrees(np.arctan2(c.center[0], c.center[2]))) % 360, 3) for c in n],
+        "image_size": [int(c0.width), int(c0.height)],
+    }
+    if spec.capture.get("report_focal", False):
+        block["focal_px"] = float(c0.K[0, 0])
+    return block

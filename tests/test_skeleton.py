@@ -104,8 +104,16 @@ def _refuses(occ, grid, part):
 
 def test_refuses_a_stray_blob(wolf_hull):
     occ = wolf_hull.occupancy.copy()
-    occ[-9:-1, 5:13, -9:-1] = True  # a 20 cm box beside the body
+    occ[-13:-1, 5:17, -13:-1] = True  # a 30 cm box beside the body
     assert "one person" in _refuses(occ, wolf_hull.grid, "body")
+
+
+def test_small_phantoms_are_dropped(wolf_hull):
+    occ = wolf_hull.occupancy.copy()
+    occ[-4:-1, 5:8, -4:-1] = True  # a 7 cm blob: a hull phantom, not a body
+    clean, removed = skeleton.main_body(occ, wolf_hull.grid.voxel_size)
+    assert len(removed) == 1 and not clean[-4:-1, 5:8, -4:-1].any()
+    assert clean.sum() == wolf_hull.occupancy.sum()
 
 
 def test_refuses_two_people(wolf_hull):

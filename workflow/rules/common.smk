@@ -36,13 +36,26 @@ def run_dir(dataset="{dataset}", views="{views}", resolution="{resolution}"):
     return f"{RESULTS}/{dataset}/v{views}_r{resolution}"
 
 
-def all_targets():
+def runs():
+    """(dataset, views, resolution) of every run: each dataset's own lists, or the global ones."""
     return [
-        f"{run_dir(d, v, r)}/metrics.json"
-        for d in DATASETS
-        for v in config["views"]
-        for r in config["resolutions"]
+        (d, v, r)
+        for d, spec in DATASETS.items()
+        for v in spec.get("views", config["views"])
+        for r in spec.get("resolutions", config["resolutions"])
     ]
+
+
+def all_targets():
+    return [f"{run_dir(d, v, r)}/metrics.json" for d, v, r in runs()] + [
+        f"{RESULTS}/paper_table.md",
+        f"{RESULTS}/summary.csv",
+    ]
+
+
+def hull_flags(wildcards):
+    margin = DATASETS[wildcards.dataset].get("margin_px", HULL.get("margin_px", 0))
+    return HULL_FLAGS + (f" --margin {margin}" if margin else "")
 
 
 HULL = config.get("hull", {})

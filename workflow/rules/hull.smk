@@ -1,4 +1,5 @@
-# Stages 2 and 3: silhouettes by background subtraction, the visual hull by the plane sweep.
+# Stages 2 and 3: silhouettes by background subtraction, the cameras (given, or the rough
+# turntable calibration), the visual hull by the plane sweep.
 
 
 rule segment:
@@ -6,7 +7,6 @@ rule segment:
         dataset=dataset_input,
     output:
         masks=directory(f"{RESULTS}/{{dataset}}/silhouettes/masks"),
-        cameras=f"{RESULTS}/{{dataset}}/silhouettes/cameras.json",
         info=f"{RESULTS}/{{dataset}}/silhouettes/segment.json",
     params:
         out=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
@@ -23,10 +23,31 @@ rule segment:
         "{PY} segment {input.dataset} {params.out} --threshold {params.threshold} 2> {log}"
 
 
+rule calibrate:
+    input:
+        dataset=dataset_input,
+        masks=rules.segment.output.masks,
+    output:
+        cameras=f"{RESULTS}/{{dataset}}/silhouettes/cameras.json",
+        info=f"{RESULTS}/{{dataset}}/silhouettes/calibration.json",
+    params:
+        out=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
+    log:
+        f"{RESULTS}/logs/calibrate/{{dataset}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/calibrate/{{dataset}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    shell:
+        "{PY} calibrate {input.dataset} {params.out} 2> {log}"
+
+
 rule visual_hull:
     input:
         masks=rules.segment.output.masks,
-        cameras=rules.segment.output.cameras,
+        cameras=rules.calibrate.output.cameras,
     output:
         hull=f"{run_dir()}/hull.npz",
         mesh=f"{run_dir()}/hull_mesh.ply",
@@ -36,7 +57,7 @@ rule visual_hull:
     params:
         silhouettes=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
         out=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
-        flags=HULL_FLAGS,
+        flags=hull_flags,
     log:
         f"{RESULTS}/logs/visual_hull/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:

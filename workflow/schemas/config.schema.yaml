@@ -15,6 +15,21 @@ properties:
         name: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
         spec: {type: string, description: a synthetic spec (datasets_synthetic/NAME.yaml)}
         path: {type: string, description: a dataset folder}
+        views:
+          description: this dataset's view counts (instead of the global list)
+          type: array
+          minItems: 1
+          items: {type: integer, minimum: 1, maximum: 256}
+        resolutions:
+          description: this dataset's resolutions (instead of the global list)
+          type: array
+          minItems: 1
+          items: {type: integer, minimum: 8, maximum: 1024}
+        margin_px:
+          description: grow the silhouettes by this many pixels before carving (rough calibrations)
+          type: integer
+          minimum: 0
+          maximum: 20
       oneOf:
         - required: [spec]
         - required: [path]
@@ -33,6 +48,7 @@ properties:
     properties:
       backend: {enum: [cpu, gl], default: cpu}
       conservative: {type: boolean, default: false}
+      margin_px: {type: integer, minimum: 0, maximum: 20, default: 0}
   segment:
     type: object
     additionalProperties: false

@@ -21,3 +21,8 @@ properties:
       angles_deg: {type: array, items: {type: number}}
       focal_px: {type: number, exclusiveMinimum: 0}
       fov_deg: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 180}
+      image_size:
+        type: array
+        items: {type: integer, minimum: 1}
+        minItems: 2
+        maxItems: 2

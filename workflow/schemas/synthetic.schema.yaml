@@ -79,7 +79,9 @@ properties:
     type: object
     additionalProperties: false
     properties:
-      kind: {enum: [uniform, gradient, texture]}
+      kind: {enum: [uniform, gradient, texture, clutter]}
+      floor: {$ref: "#/$defs/rgb"}
+      objects: {type: integer, minimum: 0, maximum: 100}
       color: {$ref: "#/$defs/rgb"}
       color2: {$ref: "#/$defs/rgb"}
   noise:
@@ -87,6 +89,24 @@ properties:
     additionalProperties: false
     properties:
       sigma: {type: number, minimum: 0, maximum: 50}
+  capture:
+    type: object
+    description: render what a turntable capture gives (CONVENTIONS.md's turntable block, no cameras.json)
+    additionalProperties: false
+    properties:
+      jitter:
+        type: object
+        additionalProperties: false
+        properties:
+          distance_m: {type: number, minimum: 0}
+          height_m: {type: number, minimum: 0}
+          angle_deg: {type: number, minimum: 0}
+          focal: {type: number, minimum: 0}
+      exposure: {type: number, exclusiveMinimum: 0}
+      shadow: {type: number, minimum: 0, maximum: 1}
+      shadow_blur_px: {type: number, exclusiveMinimum: 0}
+      jpeg_quality: {type: integer, minimum: 0, maximum: 100}
+      report_focal: {type: boolean}
   lighting:
     type: object
     additionalProperties: false

@@ -1,0 +1,139 @@
+"""Aggregation of many runs: one table, plots against resolution and view count, the paper's table.
+
+Every scalar of each run's metrics.json becomes a column (``timings_s`` flattened as
+``time_<stage>_s``); datasets named ``<population>_<NN>`` are grouped as the subjects of one
+population, whose mean and spread the plots show as a line and a band.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+
+import numpy as np
+
+PAPER_TABLE = [  # the paper's Table 1
+    ("Wolf", "wolf", "Synthetic", 8, "256x512", "64x64x64"),
+    ("Roberto", "roberto", "Real", 4, "256x512", "64x64x64"),
+    ("Miki", "miki", "Real", 4, "256x512", "128x128x128"),
+]
+PLOTTED = [("surface_mean_m", "mean surface error (mm)", 1000.0), ("mpjpe_m", "joint error MPJPE (cm)", 100.0),
+           ("hull_iou", "hull IoU", 1.0), ("time_total_s", "time of all stages (s)", 1.0)]
+
+
+def row_of(dataset: str, views: int, resolution: int, metrics: dict) -> dict:
+    """One table row: the run's keys, then every scalar metric, then the stage times."""
+    row = {"dataset": dataset, "population": population_of(dataset), "views": views, "resolution": resolution}
+    for k, v in metrics.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+            continue
+        row[k] = v
+    t = metrics.get("timings_s") or {}
+    for stage, s in t.items():
+        if isinstance(s, (int, float)):
+            row[f"time_{stage}_s"] = s
+    row["time_total_s"] = float(sum(s for s in t.values() if isinstance(s, (int, float))))
+    return row
+
+
+def population_of(dataset: str) -> str:
+    m = re.match(r"^(.*)_(\d+)$", dataset)
+    return m.group(1) if m else dataset
+
+
+def write_table(rows: list, csv_path, md_path) -> None:
+    from avatar_steps.io import atomic_path
+
+    cols = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    with atomic_path(csv_path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols)
+            w.writeheader()
+            w.writerows(rows)
+    main = [c for c in ("dataset", "views", "resolution", "hull_iou", "mpjpe_m", "aligned_silhouette_iou_mean",
+                        "surface_mean_m", "surface_p95_m", "fscore_1cm", "silhouette_iou_mean", "input_psnr_subject_db",
+                        "heldout_psnr_subject_db", "time_total_s", "failed") if c in cols]
+    lines = ["| " + " | ".join(main) + " |", "|" + "---|" * len(main)]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(r.get(c, "")) for c in main) + " |")
+    with atomic_path(md_path) as tmp:
+        Path(tmp).write_text("\n".join(lines) + "\n")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v).replace("|", "/")
+
+
+def paper_table(rows: list, path) -> None:
+    """The paper's Table 1 reproduced, beside the numbers obtained here."""
+    from avatar_steps.io import atomic_path
+
+    lines = ["| Model | Type | Images | Image size | Visual hull | hull IoU | MPJPE (cm) | surface mean (mm) | "
+             "silhouette IoU | PSNR subject (dB) | time (s) |", "|" + "---|" * 11]
+    for model, name, kind, views, size, hull in PAPER_TABLE:
+        res = int(hull.split("x")[0])
+        r = next((r for r in rows if r["dataset"] == name and r["views"] == views and r["resolution"] == res), None)
+        if r is None:
+            vals = ["not run"] * 6
+        else:
+            vals = [_num(r.get("hull_iou")), _num(r.get("mpjpe_m"), 100), _num(r.get("surface_mean_m"), 1000),
+                    _num(r.get("silhouette_iou_mean")), _num(r.get("input_psnr_subject_db")), _num(r.get("time_total_s"))]
+            if r.get("failed"):
+                vals[-1] += f" (failed: {r['failed'][:60]})"
+        lines.append(f"| {model} | {kind} | {views} | {size} | {hull} | " + " | ".join(vals) + " |")
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text("\n".join(lines) + "\n")
+
+
+def _num(v, scale=1.0) -> str:
+    return "-" if v in (None, "") else f"{float(v) * scale:.3g}"
+
+
+def plots(rows: list, out_dir) -> list:
+    """Metrics against resolution and against view count, per population (mean line, min-max band)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from avatar_steps.io import atomic_path
+
+    out = []
+    for axis, label in (("resolution", "voxels along the box (N^3)"), ("views", "views")):
+        fig, axes = plt.subplots(1, len(PLOTTED), figsize=(4 * len(PLOTTED), 3.4))
+        for ax, (key, name, scale) in zip(axes, PLOTTED):
+            pops = sorted({r["population"] for r in rows})
+            for pop in pops:
+                sel = [r for r in rows if r["population"] == pop and key in r]
+                other = "views" if axis == "resolution" else "resolution"
+                for o in sorted({r[other] for r in sel}):
+                    pts = sorted({r[axis] for r in sel if r[other] == o})
+                    if len(pts) < 2:
+                        continue
+                    vals = [[float(r[key]) * scale for r in sel if r[other] == o and r[axis] == p] for p in pts]
+                    mean = np.array([np.mean(v) for v in vals])
+                    lo = np.array([np.min(v) for v in vals])
+                    hi = np.array([np.max(v) for v in vals])
+                    line, = ax.plot(pts, mean, marker="o", label=f"{pop}, {other} {o}")
+                    if any(len(v) > 1 for v in vals):
+                        ax.fill_between(pts, lo, hi, alpha=0.2, color=line.get_color())
+            ax.set_xlabel(label)
+            ax.set_title(name, fontsize=10)
+            if axis == "resolution":
+                ax.set_xscale("log", base=2)
+            ax.grid(alpha=0.3)
+        handles, labels = axes[0].get_legend_handles_labels()
+        if handles:
+            fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=8)
+        fig.tight_layout(rect=(0, 0.12 if handles else 0, 1, 1))
+        p = Path(out_dir) / f"against_{axis}.png"
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=150)
+        plt.close(fig)
+        out.append(p)
+    return out
