@@ -33,7 +33,8 @@ def row_of(dataset: str, views: int, resolution: int, metrics: dict) -> dict:
     for stage, s in t.items():
         if isinstance(s, (int, float)):
             row[f"time_{stage}_s"] = s
-    row["time_total_s"] = float(sum(s for s in t.values() if isinstance(s, (int, float))))
+    if t and "failed" not in metrics:  # a failed run's stages did not all run: no total
+        row["time_total_s"] = float(sum(s for s in t.values() if isinstance(s, (int, float))))
     return row
 
 

@@ -28,9 +28,13 @@ def cmd_render(args) -> None:
     from avatar_steps import synthetic
 
     spec_path = Path(args.spec)
-    spec = synthetic.parse_spec(io.read_yaml(spec_path), spec_path, heldout=args.heldout)
+    data = io.read_yaml(spec_path)
+    if "population" in data:
+        require(args.member is not None, spec_path, "population", "a --member K to render (a population spec)")
+        data = synthetic.population_member(data, args.member, spec_path)
+    spec = synthetic.parse_spec(data, spec_path, heldout=args.heldout)
     t = time.perf_counter()
-    ds = synthetic.render_spec(spec)
+    ds = synthetic.render_spec(spec, progress=True)
     synthetic.write_dataset(ds, spec, Path(args.out), spec_path)
     _info(f"rendered {len(ds.cameras)} views of {spec.name} into {args.out} in {time.perf_counter() - t:.2f} s")
 
@@ -671,6 +675,18 @@ def cmd_evaluate(args) -> None:
     """metrics.json of a run folder against the dataset's gt/ (timings only when there is none)."""
     run = Path(args.run)
     ds = io.Dataset(args.dataset)
+    if (run / "FAILED.json").is_file():
+        failed = io.read_json(run / "FAILED.json")
+        metrics = {"failed": failed.get("error"), "failed_stage": failed.get("stage")}
+        try:
+            occ, origin, vs = io.read_hull(run / "hull.npz")
+            metrics.update(evaluate_run(ds, occ, origin, vs))
+        except InputError:
+            pass
+        metrics["timings_s"] = {}
+        io.write_json(args.out or run / "metrics.json", metrics)
+        _info(f"metrics of a failed run ({failed.get('stage')}): {failed.get('error')}")
+        return
     occ, origin, vs = io.read_hull(run / "hull.npz")
     timings = io.read_json(run / "timings.json").get("timings_s", {}) if (run / "timings.json").is_file() else {}
     for name, stage in (("slices.json", "slice_moments"), ("skeleton.json", "fit_skeleton")):
@@ -798,7 +814,7 @@ def cmd_aggregate(args) -> None:
     try:
         from tqdm import tqdm
 
-        it = tqdm(args.metrics, desc="aggregate", unit="run", file=sys.stderr, disable=None)
+        it = tqdm(args.metrics, desc="aggregate", unit="run", file=sys.stderr, mininterval=0.5)
     except ImportError:  # pragma: no cover
         pass
     for p in it:
@@ -843,6 +859,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out")
     p.add_argument("--heldout", action="store_true",
                    help="render the views halfway between the spec's own (views no reconstruction sees)")
+    p.add_argument("--member", type=int, default=None, help="the subject of a population spec")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("segment", help="silhouettes of every view by background subtraction")
@@ -953,10 +970,58 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("metrics", nargs="+")
     p.set_defaults(func=cmd_aggregate)
 
+    p = sub.add_parser("guard", help="run a stage so that a refusal stops only its run (sweeps)")
+    p.add_argument("--run", required=True)
+    p.add_argument("--outputs", nargs="*", default=[])
+    p.add_argument("command", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_guard)
+
     p = sub.add_parser("validate-config", help="check a workflow config against its schema")
     p.add_argument("config")
     p.set_defaults(func=cmd_validate_config)
     return ap
+
+
+def cmd_guard(args) -> None:
+    """Run a stage of one run, but let a refusal stop only that run (sweeps, keep_failed).
+
+    When the run already failed (RUN/FAILED.json), or the stage refuses its input, the stage's
+    outputs are stood in for (JSON files say {"failed": ...}, folders hold a FAILED.json, other
+    files are empty) and the command succeeds; the first refusal is kept in RUN/FAILED.json.
+    """
+    run = Path(args.run)
+    marker = run / "FAILED.json"
+    cmd = list(args.command)
+    if cmd and cmd[0] == "--":
+        cmd = cmd[1:]
+    if marker.is_file():
+        msg = io.read_json(marker).get("error", "an earlier stage failed")
+        _info(f"skipped: {msg}")
+    else:
+        import contextlib
+        import io as _io
+
+        err = _io.StringIO()
+        with contextlib.redirect_stderr(err):
+            rc = main(cmd)
+        sys.stderr.write(err.getvalue())
+        if rc == 0:
+            return
+        lines = [l for l in err.getvalue().strip().splitlines() if l.startswith("error:")]
+        msg = lines[-1][len("error: "):] if lines else f"{cmd[0]} failed"
+        io.write_json(marker, {"stage": cmd[0], "error": msg})
+    for o in args.outputs:
+        p = Path(o)
+        if p.exists():
+            continue
+        if p.suffix == ".json":
+            io.write_json(p, {"failed": msg})
+        elif p.suffix == "":
+            p.mkdir(parents=True, exist_ok=True)
+            io.write_json(p / "FAILED.json", {"failed": msg})
+        else:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_bytes(b"")
 
 
 def main(argv=None) -> int:

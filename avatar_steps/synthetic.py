@@ -177,8 +177,11 @@ class RenderedDataset:
     colors: np.ndarray
 
 
-def render_spec(spec: Spec) -> RenderedDataset:
-    """Render every view of a spec: images, plates and true silhouettes (pure; no files)."""
+def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
+    """Render every view of a spec: images, plates and true silhouettes (pure; no files).
+
+    ``progress``: a progress bar on stderr (the command line's, which lands in the rule's log).
+    """
     from avatar_steps.render import MeshRenderer
 
     rng = np.random.default_rng(spec.seed)
@@ -197,7 +200,14 @@ def render_spec(spec: Spec) -> RenderedDataset:
         flat[:, 1] = 0.001
         shadow = MeshRenderer(flat, b.faces)
     images, plates, masks = [], [], []
-    for cam in spec.cameras:
+    views = spec.cameras
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        views = tqdm(spec.cameras, desc=f"render {spec.name}", unit="view", file=sys.stderr, mininterval=0.5)
+    for cam in views:
         out = r.render(cam, light_dir=spec.light_dir, ambient=spec.ambient)
         bg = background_image(cam, spec.background, rng)
         fg = out.rgb.astype(np.float64) / 255.0
@@ -273,3 +283,34 @@ def turntable_block(spec: Spec, ds: RenderedDataset) -> dict:
     if spec.capture.get("report_focal", False):
         block["focal_px"] = float(c0.K[0, 0])
     return block
+
+
+def population_member(data: dict, member: int, path) -> dict:
+    """The spec of subject ``member`` of a population spec (``population:`` block), drawn from
+    the population's seed: each range [lo, hi] uniformly, clothing colours per channel."""
+    from avatar_steps.errors import require
+
+    pop = data["population"]
+    n = int(pop.get("count", 1))
+    require(0 <= member < n, path, "population.count", f"a member from 0 to {n - 1} (got {member})")
+    rng = np.random.default_rng([int(pop.get("seed", 0)), member])
+    R = pop.get("ranges", {})
+    spec = {k: (dict(v) if isinstance(v, dict) else v) for k, v in pop.get("base", {}).items()}
+    spec["name"] = f"{pop.get('name', 'pop')}_{member:02d}"
+    spec["seed"] = int(pop.get("seed", 0)) * 1000 + member
+    subj = dict(spec.get("subject", {}))
+
+    def draw(r):
+        return float(rng.uniform(r[0], r[1]))
+
+    subj["shape"] = {k: draw(v) for k, v in R.get("shape", {}).items()}
+    arm = draw(R.get("arm_abduction_deg", [0, 0]))
+    elbow = draw(R.get("elbow_deg", [0, 0]))
+    leg = draw(R.get("leg_abduction_deg", [0, 0]))
+    subj["pose"] = {"upperarm01.L": [0, 0, arm], "upperarm01.R": [0, 0, -arm],
+                    "lowerarm01.L": [0, 0, elbow], "lowerarm01.R": [0, 0, -elbow],
+                    "upperleg01.L": [0, 0, leg], "upperleg01.R": [0, 0, -leg]}
+    subj["yaw_deg"] = draw(R.get("yaw_deg", [0, 0]))
+    subj["clothing"] = {k: [float(rng.uniform(lo, hi)) for lo, hi in zip(*v)] for k, v in R.get("clothing", {}).items()}
+    spec["subject"] = subj
+    return spec

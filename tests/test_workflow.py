@@ -41,6 +41,18 @@ def test_workflow_runs_and_caches(tmp_path):
             assert (run / f).is_file(), f
         assert (res / "logs" / "visual_hull" / f"wolf_v{v}_r64.log").is_file()
         assert (res / "benchmarks" / "visual_hull" / f"wolf_v{v}_r64.tsv").is_file()
+    # The aggregate table holds exactly the per-run metrics it was made from.
+    import csv
+
+    rows = {(r["dataset"], int(r["views"]), int(r["resolution"])): r for r in csv.DictReader(open(res / "summary.csv"))}
+    assert set(rows) == {("wolf", 4, 64), ("wolf", 8, 64)}
+    for v in (4, 8):
+        r = rows[("wolf", v, 64)]
+        for k in ("hull_iou", "mpjpe_m", "surface_mean_m", "silhouette_iou_mean"):
+            assert float(r[k]) == pytest.approx(metrics[v][k], rel=1e-9), k
+        assert float(r["time_total_s"]) == pytest.approx(sum(metrics[v]["timings_s"].values()), rel=1e-9)
+    assert (res / "paper_table.md").read_text().count("|") > 20
+    assert (res / "plots" / "against_views.png").is_file()
     # Everything is cached: a second run has nothing to do.
     q = _snakemake(cfg, "--dry-run")
     assert q.returncode == 0
@@ -54,3 +66,25 @@ def test_config_schema_rejects_bad_config(tmp_path):
     assert p.returncode != 0
     out = p.stdout + p.stderr
     assert "datasets[0]: exactly one of: spec or path" in out, out[-2000:]
+
+
+@pytest.mark.slow
+def test_sweep_keeps_going_past_a_refused_run(tmp_path):
+    """At 32^3 the skeleton refuses (the feet are too coarse); the sweep still ends with its table."""
+    cfg = tmp_path / "config.yaml"
+    res = tmp_path / "results"
+    cfg.write_text(yaml.safe_dump({
+        "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
+        "views": [4], "resolutions": [32, 64], "results": str(res), "keep_failed": True,
+    }))
+    p = _snakemake(cfg)
+    assert p.returncode == 0, p.stderr[-3000:]
+    failed = json.loads((res / "wolf" / "v4_r32" / "metrics.json").read_text())
+    assert failed["failed_stage"] == "skeleton" and "feet" in failed["failed"]
+    assert 0 < failed["hull_iou"] < 1
+    ok = json.loads((res / "wolf" / "v4_r64" / "metrics.json").read_text())
+    assert "failed" not in ok and ok["mpjpe_m"] < 0.08
+    import csv
+
+    rows = list(csv.DictReader(open(res / "summary.csv")))
+    assert len(rows) == 2 and any(r.get("failed") for r in rows)

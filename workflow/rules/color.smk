@@ -11,6 +11,7 @@ rule color:
         avatar=f"{run_dir()}/avatar.ply",
         info=f"{run_dir()}/color.json",
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
     log:
         f"{RESULTS}/logs/color/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -21,7 +22,7 @@ rule color:
         mem_mb=1500,
         runtime=10,
     shell:
-        "{PY} color {input.dataset} {params.run} 2> {log}"
+        "{params.guard} color {input.dataset} {params.run} 2> {log}"
 
 
 rule export:
@@ -31,6 +32,7 @@ rule export:
     output:
         glb=f"{run_dir()}/avatar.glb",
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
     log:
         f"{RESULTS}/logs/export/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -41,7 +43,7 @@ rule export:
         mem_mb=2500,
         runtime=10,
     shell:
-        "{PY} export {params.run} 2> {log}"
+        "{params.guard} export {params.run} 2> {log}"
 
 
 rule animate:
@@ -50,6 +52,8 @@ rule animate:
     output:
         figure=report(f"{run_dir()}/figures/animated.png", caption="../report/animated.rst",
                       category="Avatar", subcategory="{dataset}", labels={"figure": "animated", "views": "{views}", "resolution": "{resolution}"}),
+    params:
+        guard=guard_prefix,
     log:
         f"{RESULTS}/logs/animate/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -59,12 +63,14 @@ rule animate:
         mem_mb=1000,
         runtime=10,
     shell:
-        "{PY} animate {input.glb} {output.figure} 2> {log}"
+        "{params.guard} animate {input.glb} {output.figure} 2> {log}"
 
 
 rule render_heldout:
     input:
         spec=lambda wc: DATASETS[wc.dataset]["spec"],
+    params:
+        member=member_flag,
     output:
         dataset=directory(f"{RESULTS}/datasets/{{dataset}}_heldout"),
     log:
@@ -76,4 +82,4 @@ rule render_heldout:
         mem_mb=2000,
         runtime=10,
     shell:
-        "{PY} render {input.spec} {output.dataset} --heldout 2> {log}"
+        "{PY} render {input.spec} {output.dataset} --heldout {params.member} 2> {log}"

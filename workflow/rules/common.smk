@@ -22,6 +22,11 @@ def dataset_dir(name):
     return d["path"] if "path" in d else f"{RESULTS}/datasets/{name}"
 
 
+def member_flag(wildcards):
+    m = DATASETS[wildcards.dataset].get("member")
+    return f"--member {m}" if m is not None else ""
+
+
 def dataset_input(wildcards):
     return dataset_dir(wildcards.dataset)
 
@@ -67,3 +72,16 @@ REFERENCE_FLAGS = " ".join(
     ([f"--shape {','.join(str(float(x)) for x in REFERENCE['shape'])}"] if REFERENCE.get("shape") else [])
     + ([f"--faces {int(REFERENCE['faces'])}"] if REFERENCE.get("faces") else [])
 )
+
+# A sweep keeps going past a run the pipeline refuses (a hull too coarse to read a skeleton
+# from, two views that cannot carve a body): with keep_failed, each stage of a run is wrapped by
+# `avatar_steps guard`, which records the first refusal in the run's FAILED.json and stands in
+# for the later stages' outputs, so that metrics.json and the aggregate still come out.
+KEEP_FAILED = bool(config.get("keep_failed", False))
+
+
+def guard_prefix(wildcards, output):
+    if not KEEP_FAILED:
+        return PY
+    run = run_dir(wildcards.dataset, wildcards.views, wildcards.resolution)
+    return f"{PY} guard --run {run} --outputs {' '.join(str(o) for o in output)} --"

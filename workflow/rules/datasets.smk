@@ -4,6 +4,8 @@
 rule render_dataset:
     input:
         spec=lambda wc: DATASETS[wc.dataset]["spec"],
+    params:
+        member=member_flag,
     output:
         dataset=directory(f"{RESULTS}/datasets/{{dataset}}"),
     log:
@@ -15,4 +17,4 @@ rule render_dataset:
         mem_mb=2000,
         runtime=10,
     shell:
-        "{PY} render {input.spec} {output.dataset} 2> {log}"
+        "{PY} render {input.spec} {output.dataset} {params.member} 2> {log}"

@@ -55,6 +55,7 @@ rule visual_hull:
         cameras=f"{run_dir()}/cameras.json",
         timings=f"{run_dir()}/timings.json",
     params:
+        guard=guard_prefix,
         silhouettes=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
         out=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
         flags=hull_flags,
@@ -67,5 +68,5 @@ rule visual_hull:
         mem_mb=lambda wc: 500 + int(wc.resolution) ** 3 * 4 // 2**20,
         runtime=10,
     shell:
-        "{PY} hull {params.silhouettes} {params.out} --resolution {wildcards.resolution} "
+        "{params.guard} hull {params.silhouettes} {params.out} --resolution {wildcards.resolution} "
         "--views {wildcards.views} {params.flags} 2> {log}"

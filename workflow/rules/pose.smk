@@ -8,6 +8,7 @@ rule slice_moments:
     output:
         slices=f"{run_dir()}/slices.json",
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
     log:
         f"{RESULTS}/logs/slice_moments/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -18,7 +19,7 @@ rule slice_moments:
         mem_mb=lambda wc: 500 + int(wc.resolution) ** 3 * 24 // 2**20,
         runtime=10,
     shell:
-        "{PY} slices {params.run} 2> {log}"
+        "{params.guard} slices {params.run} 2> {log}"
 
 
 rule fit_skeleton:
@@ -28,6 +29,7 @@ rule fit_skeleton:
     output:
         skeleton=f"{run_dir()}/skeleton.json",
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
     log:
         f"{RESULTS}/logs/fit_skeleton/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -38,7 +40,7 @@ rule fit_skeleton:
         mem_mb=lambda wc: 500 + int(wc.resolution) ** 3 * 24 // 2**20,
         runtime=10,
     shell:
-        "{PY} skeleton {params.run} 2> {log}"
+        "{params.guard} skeleton {params.run} 2> {log}"
 
 
 rule pose_figures:
@@ -61,6 +63,7 @@ rule pose_figures:
             labels={"figure": "slices and ellipses", "views": "{views}", "resolution": "{resolution}"},
         ),
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
         title=lambda wc: f"{wc.dataset}, {wc.views} views, {wc.resolution}^3",
     log:
@@ -72,4 +75,4 @@ rule pose_figures:
         mem_mb=1000,
         runtime=10,
     shell:
-        "{PY} figures {params.run} --title '{params.title}' 2> {log}"
+        "{params.guard} figures {params.run} --title '{params.title}' 2> {log}"

@@ -9,6 +9,7 @@ rule align_reference:
         aligned=f"{run_dir()}/aligned.ply",
         info=f"{run_dir()}/aligned.json",
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
         flags=REFERENCE_FLAGS,
     log:
@@ -20,7 +21,7 @@ rule align_reference:
         mem_mb=2500,
         runtime=10,
     shell:
-        "{PY} align {params.run} {params.flags} 2> {log}"
+        "{params.guard} align {params.run} {params.flags} 2> {log}"
 
 
 rule render_reference:
@@ -30,6 +31,7 @@ rule render_reference:
     output:
         views=directory(f"{run_dir()}/reference"),
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
     log:
         f"{RESULTS}/logs/render_reference/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -40,7 +42,7 @@ rule render_reference:
         mem_mb=1500,
         runtime=10,
     shell:
-        "{PY} render-reference {params.run} 2> {log}"
+        "{params.guard} render-reference {params.run} 2> {log}"
 
 
 rule reference_figure:
@@ -56,6 +58,7 @@ rule reference_figure:
             labels={"views": "{views}", "resolution": "{resolution}"},
         ),
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
         title=lambda wc: f"{wc.dataset}: subject and aligned reference, {wc.views} views, {wc.resolution}^3",
     log:
@@ -67,4 +70,4 @@ rule reference_figure:
         mem_mb=1000,
         runtime=10,
     shell:
-        "{PY} reference-figure {input.dataset} {params.run} --title '{params.title}' 2> {log}"
+        "{params.guard} reference-figure {input.dataset} {params.run} --title '{params.title}' 2> {log}"

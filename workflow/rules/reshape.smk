@@ -10,6 +10,7 @@ rule divide_parts:
     output:
         parts=directory(f"{run_dir()}/parts"),
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
     log:
         f"{RESULTS}/logs/divide_parts/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -20,7 +21,7 @@ rule divide_parts:
         mem_mb=1500,
         runtime=10,
     shell:
-        "{PY} divide {params.run} 2> {log}"
+        "{params.guard} divide {params.run} 2> {log}"
 
 
 rule displace:
@@ -34,6 +35,7 @@ rule displace:
         refined=f"{run_dir()}/avatar_refined.ply",
         info=f"{run_dir()}/avatar_paper.json",
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
     log:
         f"{RESULTS}/logs/displace/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -44,7 +46,7 @@ rule displace:
         mem_mb=1500,
         runtime=10,
     shell:
-        "{PY} displace {params.run} 2> {log}"
+        "{params.guard} displace {params.run} 2> {log}"
 
 
 rule avatar_figures:
@@ -59,6 +61,7 @@ rule avatar_figures:
         avatar=report(f"{run_dir()}/figures/avatar.png", caption="../report/avatar.rst",
                       category="Avatar", subcategory="{dataset}", labels={"figure": "avatar", "views": "{views}", "resolution": "{resolution}"}),
     params:
+        guard=guard_prefix,
         run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
         title=lambda wc: f"{wc.dataset}, {wc.views} views, {wc.resolution}^3",
     log:
@@ -70,4 +73,4 @@ rule avatar_figures:
         mem_mb=1500,
         runtime=10,
     shell:
-        "{PY} avatar-figures {input.dataset} {params.run} --title '{params.title}' 2> {log}"
+        "{params.guard} avatar-figures {input.dataset} {params.run} --title '{params.title}' 2> {log}"

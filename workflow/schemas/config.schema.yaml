@@ -25,6 +25,10 @@ properties:
           type: array
           minItems: 1
           items: {type: integer, minimum: 8, maximum: 1024}
+        member:
+          description: the subject of a population spec to render
+          type: integer
+          minimum: 0
         margin_px:
           description: grow the silhouettes by this many pixels before carving (rough calibrations)
           type: integer
@@ -70,4 +74,8 @@ properties:
         description: decimate the reference to about this many triangles (the paper's Hiro had 8554)
         type: [integer, "null"]
         minimum: 500
+  keep_failed:
+    description: keep going past a run a stage refuses, recording it (sweeps)
+    type: boolean
+    default: false
   results: {type: string, default: results}

@@ -1,0 +1,10 @@
+# The sweep over resolution and view count: one subject of the 20 of the population spec,
+# rendered from 16 views; every combination is built once (Snakemake caches each stage).
+# Runs the pipeline refuses (a 32^3 hull cannot tell front from back, two views cannot carve a
+# body) are recorded as failed rows instead of stopping the sweep (keep_failed).
+datasets:
+  - {name: pop_03, spec: datasets_synthetic/population.yaml, member: 3}
+views: [2, 3, 4, 6, 8, 12, 16]
+resolutions: [32, 64, 128, 256]
+keep_failed: true
+results: results/sweep
