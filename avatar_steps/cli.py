@@ -361,7 +361,7 @@ def cmd_render_reference(args) -> None:
     with io.atomic_path(out) as tmp:
         tmp.mkdir(parents=True)
         for c, v in zip(cams, views):
-            np.savez_compressed(tmp / f"{c.id}.npz", mask=v.mask, part=v.part.astype(np.int8), depth=v.depth,
+            io.write_npz(tmp / f"{c.id}.npz", mask=v.mask, part=v.part.astype(np.int8), depth=v.depth,
                                 face=v.face, vertex=v.vertex)
             img = np.where(v.mask[..., None], reference.PART_COLORS[np.maximum(v.part, 0)], 0).astype(np.uint8)
             io.write_png(tmp / f"{c.id}_parts.png", img)

@@ -315,10 +315,23 @@ def select_views(n_total: int, k: int | None) -> list[int]:
 
 
 # ---------------------------------------------------------------- hull
-def write_hull(path, occupancy: np.ndarray, origin, voxel_size: float, **extra) -> None:
+def write_npz(path, **arrays) -> None:
+    """A compressed .npz that is byte-identical for identical arrays (fixed zip timestamps),
+    readable by ``np.load``."""
+    import zipfile
+
     with atomic_path(path) as tmp:
-        np.savez_compressed(tmp, occupancy=occupancy.astype(np.uint8), origin=np.asarray(origin, float),
-                            voxel_size=np.float64(voxel_size), **extra)
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            for name, a in arrays.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                with z.open(info, "w", force_zip64=True) as f:
+                    np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
+
+
+def write_hull(path, occupancy: np.ndarray, origin, voxel_size: float, **extra) -> None:
+    write_npz(path, occupancy=occupancy.astype(np.uint8), origin=np.asarray(origin, float),
+              voxel_size=np.float64(voxel_size), **extra)
 
 
 def read_hull(path):
