@@ -659,6 +659,11 @@ def cmd_avatar_figures(args) -> None:
     r = MeshRenderer(V, F, np.full((len(V), 3), 0.8))
     shaded = [r.render(c).rgb for c in cams]
     subj = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
+    masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
+    with io.atomic_path(out / "input_views.png") as tmp:
+        figures.side_by_side(subj, [np.where(m[..., None], im, 255).astype(np.uint8) for im, m in zip(subj, masks)],
+                             [c.id for c in cams], tmp, title=f"{name}: the input views and their segmented silhouettes",
+                             rows=("input", "segmented"))
     with io.atomic_path(out / "avatar.png") as tmp:
         figures.side_by_side(subj, shaded, [c.id for c in cams], tmp, title=f"{name}: subject and reconstructed avatar",
                              rows=("subject", "avatar"))

@@ -58,6 +58,8 @@ rule avatar_figures:
     output:
         pair=report(f"{run_dir()}/figures/parts_pair.png", caption="../report/parts_pair.rst",
                     category="Avatar", subcategory="{dataset}", labels={"figure": "body parts", "views": "{views}", "resolution": "{resolution}"}),
+        inputs=report(f"{run_dir()}/figures/input_views.png", caption="../report/input_views.rst",
+                      category="Avatar", subcategory="{dataset}", labels={"figure": "input views", "views": "{views}", "resolution": "{resolution}"}),
         avatar=report(f"{run_dir()}/figures/avatar.png", caption="../report/avatar.rst",
                       category="Avatar", subcategory="{dataset}", labels={"figure": "avatar", "views": "{views}", "resolution": "{resolution}"}),
     params:
