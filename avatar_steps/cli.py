@@ -1030,6 +1030,10 @@ def cmd_guard(args) -> None:
 
 
 def main(argv=None) -> int:
+    import warnings
+
+    # Library warnings (a glTF reader's, a deprecation) would break the one-line error contract.
+    warnings.filterwarnings("ignore")
     args = build_parser().parse_args(argv)
     try:
         args.func(args)

@@ -412,6 +412,17 @@ def visual_hull(
         masks = [cv2.dilate(m.astype(np.uint8), k) > 0 for m in masks]
     if grid is None:
         lo, hi = silhouette_box(cameras, masks)
+        # The subject must be in front of every camera and in its frame: a camera pointing
+        # elsewhere (a wrong rotation) would otherwise carve a hull of somewhere else.
+        centre = 0.5 * (lo + hi)
+        for c, m in zip(cameras, masks):
+            uv, z = c.project(centre[None])
+            ys, xs = np.nonzero(m)
+            du = max(xs.max() - xs.min(), 1) if len(xs) else 1
+            dv = max(ys.max() - ys.min(), 1) if len(ys) else 1
+            if z[0] <= 0 or not (xs.min() - du <= uv[0, 0] <= xs.max() + du and ys.min() - dv <= uv[0, 1] <= ys.max() + dv):
+                raise ValueError(f"view {c.id}: the subject seen by the other views is not in front of this camera, "
+                                 "where its silhouette is (a wrong rotation or translation?)")
         grid = make_grid(lo, hi, resolution)
     if conservative:
         count = carve_conservative(cameras, masks, grid)
