@@ -176,7 +176,8 @@ def _write_masks(folder: Path, cams, masks) -> None:
 
 def _check_resolution(n: int) -> None:
     if not 8 <= n <= MAX_RESOLUTION:
-        raise InputError("(command line)", "--resolution", f"an integer from 8 to {MAX_RESOLUTION} (got {n})")
+        raise InputError("(command line)", "--resolution", f"an integer from 8 to {MAX_RESOLUTION} (got {n}; its "
+                         f"hull alone would need about {max(n, 1) ** 3 * 2 / 2 ** 30:.1f} GiB)")
 
 
 def cmd_hull(args) -> None:

@@ -24,6 +24,7 @@ from avatar_steps.errors import InputError, require
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SCHEMA_DIR = REPO_ROOT / "workflow" / "schemas"
 VIEW_ID = re.compile(r"^[A-Za-z0-9_-]+$")
+MAX_PIXELS = 64 * 10**6  # per view: 16 bytes a pixel while images, masks, depth and labels are held
 
 
 # ---------------------------------------------------------------- atomic output
@@ -195,6 +196,9 @@ def read_cameras(path) -> list[Camera]:
         require(np.allclose(R @ R.T, np.eye(3), atol=1e-4), path, f"{f}.R", "an orthonormal rotation (R R^T = I)")
         require(abs(np.linalg.det(R) - 1) < 1e-4, path, f"{f}.R", "a proper rotation (det +1)")
         require(v["id"] not in seen, path, f"{f}.id", f"unique view ids ('{v['id']}' repeats)")
+        px = int(v["width"]) * int(v["height"])
+        require(px <= MAX_PIXELS, path, f"{f}.width", f"an image of at most {MAX_PIXELS // 10**6} megapixels (a "
+                f"{v['width']}x{v['height']} view needs {px * 16 / 2**30:.1f} GiB while the stages work on it)")
         seen.add(v["id"])
         dist = v.get("dist")
         if dist is not None:

@@ -62,6 +62,7 @@ DATASET_CASES = [
     ("camera ids repeated", _cam_edit(lambda v: v[1].__setitem__("id", "view_00")), ["cameras.json", "views[1].id", "unique"]),
     ("a listed view without camera", _cam_edit(lambda v: v.pop(7)), ["cameras.json", "view_07"]),
     ("width not an integer", _cam_edit(lambda v: v[0].__setitem__("width", "wide")), ["cameras.json", "views[0].width"]),
+    ("an absurd image size", _cam_edit(lambda v: v[0].update(width=16000, height=16000)), ["cameras.json", "views[0].width", "GiB"]),
     ("image missing", lambda d: (d / "images" / "view_04.png").unlink(), ["view_04", "image"]),
     ("image not decodable", lambda d: (d / "images" / "view_01.png").write_bytes(b"\x89PNG garbage"), ["view_01.png", "decodable"]),
     ("image of the wrong size", lambda d: shutil.copy(REPO / "tests" / "data" / "small.png", d / "images" / "view_06.png"), ["view_06.png", "size 256x512"]),
@@ -137,7 +138,7 @@ def test_bad_config(key, value, needles, tmp_path):
 
 def test_absurd_resolution_refused_up_front(damaged, tmp_path):
     rc, _, err = run_cli("reconstruct", damaged, tmp_path / "o", "--resolution", "4096")
-    _one_line(rc, err, ["--resolution", "1024"])
+    _one_line(rc, err, ["--resolution", "1024", "128.0 GiB"])
 
 
 def test_stage_inputs(tmp_path):
