@@ -22,9 +22,14 @@ def voxelize_mesh(vertices: np.ndarray, faces: np.ndarray, grid: Grid) -> np.nda
     )
     scene.add_triangles(mesh)
     xs, ys, zs = (grid.centers(a) for a in range(3))
-    P = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3).astype(np.float32)
-    occ = scene.compute_occupancy(o3d.core.Tensor(P), nsamples=3).numpy()
-    return occ.reshape(grid.shape) > 0.5
+    out = np.zeros(grid.shape, bool)
+    # Slabs of X planes, a few million points each, to bound the memory at fine grids.
+    step = max(1, int(4e6 // (len(ys) * len(zs))))
+    for i in range(0, len(xs), step):
+        P = np.stack(np.meshgrid(xs[i:i + step], ys, zs, indexing="ij"), axis=-1).reshape(-1, 3).astype(np.float32)
+        occ = scene.compute_occupancy(o3d.core.Tensor(P), nsamples=3).numpy()
+        out[i:i + step] = occ.reshape(-1, len(ys), len(zs)) > 0.5
+    return out
 
 
 def hull_scores(hull: np.ndarray, truth: np.ndarray) -> dict:
