@@ -8,7 +8,6 @@ stderr (file, field, expectation) with exit status 2.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
 import time
@@ -450,11 +449,11 @@ def cmd_divide(args) -> None:
 
 
 def read_part_maps(folder: Path, cams):
+    import cv2
+
     maps = []
     for c in cams:
         p = folder / f"{c.id}.png"
-        import cv2
-
         require(p.is_file(), p, "(file)", "a part map from divide_parts")
         img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
         require(img is not None and img.shape == (c.height, c.width), p, "part map", f"a {c.width}x{c.height} PNG")
@@ -466,7 +465,7 @@ def cmd_displace(args) -> None:
     """avatar_paper.ply (the paper's mapping), avatar_refined.ply (its outline snapped onto the
     silhouettes) and avatar.ply (the one whose silhouettes match the masks better)."""
     from avatar_steps import body, mapping
-    from avatar_steps.reference import render_views, silhouette_iou
+    from avatar_steps.reference import silhouette_iou, silhouettes
 
     run = Path(args.run)
     cams = io.read_cameras(run / "cameras.json")
@@ -489,8 +488,7 @@ def cmd_displace(args) -> None:
     for name, X in candidates.items():
         if not np.all(np.isfinite(X)):
             raise InputError(run / "aligned.ply", "vertices", f"a reshaped avatar without NaN ({name} diverged)")
-        views = render_views(X, F, parts, cams)
-        scores[name] = float(np.mean([silhouette_iou(v.mask, m) for v, m in zip(views, masks)]))
+        scores[name] = float(np.mean([silhouette_iou(a, m) for a, m in zip(silhouettes(X, F, cams), masks)]))
     best = max(scores, key=scores.get)
     grey = np.full((len(V), 3), 200, np.uint8)
     attrs = {"part": parts.astype(np.int32), "views_seen": res.seen.astype(np.int32)}
@@ -589,7 +587,7 @@ def image_metrics(prefix: str, V, F, colors, cams, ds: io.Dataset, masks=None) -
     """PSNR (union of both silhouettes, and the subject's pixels) and silhouette IoU of the
     coloured avatar against a dataset's views (its images, plates and true silhouettes)."""
     from avatar_steps import color
-    from avatar_steps.reference import render_views, silhouette_iou
+    from avatar_steps.reference import silhouette_iou
     from avatar_steps.render import MeshRenderer
 
     imgs = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
@@ -613,16 +611,15 @@ def avatar_metrics(run: Path, ds: io.Dataset | None) -> dict:
     """Surface distances to gt/mesh.ply of the aligned reference (before) and the avatar (after),
     and the avatar's silhouette IoU per view against the masks."""
     from avatar_steps import evaluate
-    from avatar_steps.reference import render_views, silhouette_iou
+    from avatar_steps.reference import silhouette_iou, silhouettes
 
     out = {}
     if not (run / "avatar.ply").is_file():
         return out
     V, F, _, _ = io.read_mesh(run / "avatar.ply", field="avatar")
     cams = io.read_cameras(run / "cameras.json")
-    views = render_views(V, F, np.zeros(len(V), np.int64), cams)
-    ious = {c.id: silhouette_iou(v.mask, io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)))
-            for c, v in zip(cams, views)}
+    ious = {c.id: silhouette_iou(a, io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)))
+            for c, a in zip(cams, silhouettes(V, F, cams))}
     out.update({"silhouette_iou_min": float(min(ious.values())), "silhouette_iou_mean": float(np.mean(list(ious.values()))),
                 "silhouette_iou": ious})
     gt = None if ds is None else ds.root / "gt" / "mesh.ply"

@@ -242,6 +242,16 @@ def render_views(vertices, faces, parts, cameras) -> list:
     return out
 
 
+def silhouettes(vertices, faces, cameras) -> list:
+    """The mesh's silhouette (H, W) bool in every camera (one renderer, no per-pixel extras)."""
+    from avatar_steps.render import MeshRenderer
+
+    r = MeshRenderer(vertices, faces)
+    out = [r.render(cam, shade=False).mask for cam in cameras]
+    r.release()
+    return out
+
+
 def nearest_vertex(g, cam, vertices, faces) -> np.ndarray:
     """Per pixel, the vertex of the front triangle nearest to the surface point seen there."""
     vid = np.full(g.face.shape, -1, np.int32)

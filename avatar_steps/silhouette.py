@@ -69,7 +69,6 @@ def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: flo
 def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = SegmentParams()) -> np.ndarray:
     """Silhouette (H, W) bool of the subject in ``image`` against its background ``plate``."""
     import cv2
-    from skimage.morphology import remove_small_holes
 
     d = color_difference(image, match_exposure(image, plate), params.lightness_weight)
     fg = (d > params.threshold).astype(np.uint8)

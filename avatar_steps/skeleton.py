@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from avatar_steps.hull import Grid
-from avatar_steps.slicing import Slices, slice_volume
+from avatar_steps.slicing import Slices
 
 # The reference skeleton: Anny's neutral body (shape 0.5), rest pose, as fractions of its
 # height (floor to head top, 1.626 m); tests/test_skeleton.py checks these against the model.
@@ -590,9 +590,6 @@ def _limb_curve(points: np.ndarray, grid: Grid, root: np.ndarray) -> np.ndarray:
     # Free end first: the end farther from the torso.
     if np.linalg.norm(cen[0] - root) < np.linalg.norm(cen[-1] - root):
         cen = cen[::-1]
-        order = -1
-    else:
-        order = 1
     # The tip: the limb's farthest point along its direction, on the first slice's centroid line.
     dd = d if np.dot(d, cen[0] - cen[-1]) > 0 else -d
     tip = points[np.argmax(points @ dd)]

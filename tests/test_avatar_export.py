@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import REPO, WOLF_SPEC, run_cli
+from conftest import WOLF_SPEC, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +77,6 @@ def test_turning_the_left_elbow_moves_only_the_left_forearm(wolf_run):
 
     run, _ = wolf_run
     av, ibm, _ = export.read_glb(run / "avatar.glb")
-    parts = json.loads((run / "aligned.json").read_text())  # noqa: F841 (parts come from the PLY)
     from avatar_steps.io import read_mesh
 
     _, _, _, attrs = read_mesh(run / "avatar.ply")

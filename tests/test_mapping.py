@@ -1,6 +1,5 @@
 """The paper's 2D mapping on its own, the unprojection, and the reshaped avatar on the synthetic sets."""
 
-import json
 
 import numpy as np
 import pytest
@@ -62,7 +61,6 @@ def test_unprojection_keeps_depth():
 def test_harmonic_fill_interpolates():
     # A strip of triangles: values fixed at both ends, linear in between.
     n = 10
-    V = np.array([[i, j, 0] for i in range(n) for j in (0, 1)], float)
     F = []
     for i in range(n - 1):
         a, b, c, d = 2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3

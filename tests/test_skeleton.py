@@ -1,13 +1,11 @@
 """Pose estimation on the synthetic sets: joint errors, left/right, front/back, clear refusals."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest
-import yaml
 
-from avatar_steps import body, hull, skeleton, slicing, synthetic
+from avatar_steps import body, hull, skeleton, slicing
 from avatar_steps.io import select_views, write_hull
 from conftest import POSES, REPO, run_cli
 

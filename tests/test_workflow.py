@@ -13,6 +13,17 @@ from conftest import REPO, WOLF_SPEC
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 
 
+def _wolf_config(tmp_path, resolutions, **extra):
+    """A config file for the wolf spec at 4 (and 8) views; returns (config path, results folder)."""
+    cfg = tmp_path / "config.yaml"
+    res = tmp_path / "results"
+    cfg.write_text(yaml.safe_dump({
+        "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
+        "views": extra.pop("views", [4, 8]), "resolutions": resolutions, "results": str(res), **extra,
+    }))
+    return cfg, res
+
+
 def _snakemake(cfg, *extra):
     return subprocess.run([SNAKEMAKE, "--cores", "2", "--configfile", str(cfg), "--directory", str(REPO), *extra],
                           capture_output=True, text=True, cwd=REPO)
@@ -20,12 +31,7 @@ def _snakemake(cfg, *extra):
 
 @pytest.mark.slow
 def test_workflow_runs_and_caches(tmp_path):
-    cfg = tmp_path / "config.yaml"
-    res = tmp_path / "results"
-    cfg.write_text(yaml.safe_dump({
-        "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
-        "views": [4, 8], "resolutions": [64], "results": str(res),
-    }))
+    cfg, res = _wolf_config(tmp_path, [64])
     p = _snakemake(cfg)
     assert p.returncode == 0, p.stderr[-3000:]
     metrics = {v: json.loads((res / "wolf" / f"v{v}_r64" / "metrics.json").read_text()) for v in (4, 8)}
@@ -71,12 +77,7 @@ def test_config_schema_rejects_bad_config(tmp_path):
 @pytest.mark.slow
 def test_sweep_keeps_going_past_a_refused_run(tmp_path):
     """At 32^3 the skeleton refuses (the feet are too coarse); the sweep still ends with its table."""
-    cfg = tmp_path / "config.yaml"
-    res = tmp_path / "results"
-    cfg.write_text(yaml.safe_dump({
-        "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
-        "views": [4], "resolutions": [32, 64], "results": str(res), "keep_failed": True,
-    }))
+    cfg, res = _wolf_config(tmp_path, [32, 64], views=[4], keep_failed=True)
     p = _snakemake(cfg)
     assert p.returncode == 0, p.stderr[-3000:]
     failed = json.loads((res / "wolf" / "v4_r32" / "metrics.json").read_text())
