@@ -462,8 +462,8 @@ def read_part_maps(folder: Path, cams):
 
 
 def cmd_displace(args) -> None:
-    """avatar_paper.ply (the paper's mapping), avatar_refined.ply (its outline snapped onto the
-    silhouettes) and avatar.ply (the one whose silhouettes match the masks better)."""
+    """avatar_paper.ply (the paper's mapping) and avatar_refined.ply (its outline snapped onto the
+    silhouettes); avatar_paper.json names the one whose silhouettes match the masks better."""
     from avatar_steps import body, mapping
     from avatar_steps.reference import silhouette_iou, silhouettes
 
@@ -494,13 +494,80 @@ def cmd_displace(args) -> None:
     attrs = {"part": parts.astype(np.int32), "views_seen": res.seen.astype(np.int32)}
     for name, X in candidates.items():
         io.write_ply(run / f"avatar_{name}.ply", X, F, colors=grey, vertex_attributes=attrs)
-    io.write_ply(run / "avatar_shape.ply", candidates[best], F, colors=grey, vertex_attributes=attrs)
     io.write_json(run / "avatar_paper.json", {
         "method": "paper", "merge": args.merge, "smooth": args.smooth, "refine": args.refine,
         "elapsed_s": t_paper, "refine_s": t_refine, "seen_share": float((res.seen > 0).mean()),
         "silhouette_iou_mean": scores, "avatar": best})
     _info(f"avatar: {len(V)} vertices, {(res.seen > 0).mean():.1%} seen; silhouette IoU "
-          + ", ".join(f"{k} {v:.3f}" for k, v in scores.items()) + f" -> avatar_shape.ply = {best}")
+          + ", ".join(f"{k} {v:.3f}" for k, v in scores.items()) + f"; the better: {best}")
+
+
+def read_start(run: Path) -> dict:
+    """The aligned reference's state (aligned.json) a fit starts from."""
+    info = io.read_json(run / "aligned.json")
+    for k, shape in (("shape", (6,)), ("body_pose", (64, 3)), ("rotation", (3, 3)), ("translation", (3,))):
+        a = np.asarray(info.get(k, []), float)
+        require(a.shape == shape and np.all(np.isfinite(a)), run / "aligned.json", k,
+                f"an array of shape {shape} (from align_reference)")
+    require(isinstance(info.get("scale"), (int, float)) and info["scale"] > 0, run / "aligned.json", "scale",
+            "a positive number")
+    return info
+
+
+def _reference_of(info: dict):
+    """The decimated reference whose topology the avatar keeps, or None for the full body mesh."""
+    from avatar_steps import body, reference
+
+    if info.get("faces") and info["faces"] != len(body._rig()[2]):
+        return reference.make_reference(info.get("shape"), info["faces"])
+    return None
+
+
+def fit_stage(cams, masks, info: dict, hull=None, ref=None, iterations: int = 12, freeform: int = 3):
+    """The fit method (avatar_steps.fit) on in-memory views; (FitResult, V, F, timings, silhouette IoU)."""
+    from avatar_steps import fit
+    from avatar_steps.reference import silhouette_iou, silhouettes
+
+    res, V, F, times = fit.fit_avatar(cams, masks, info, hull, ref, iterations, freeform)
+    if not np.all(np.isfinite(V)):
+        raise InputError("(silhouettes and cameras)", "fit", "a fitted body without NaN (the fit diverged)")
+    iou = float(np.mean([silhouette_iou(a, m) for a, m in zip(silhouettes(V, F, cams), masks)]))
+    return res, V, F, times, iou
+
+
+def cmd_fit(args) -> None:
+    """avatar_fit.ply (the body model fitted to the silhouettes, then refined), fit.json, and
+    avatar_shape.ply/.json: the avatar's shape by --method (fit, or the paper's better one)."""
+    run = Path(args.run)
+    cams = io.read_cameras(run / "cameras.json")
+    masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
+    info = read_start(run)
+    _, _, parts = _read_aligned(run)
+    occ, origin, vs = io.read_hull(run / "hull.npz")
+    ref = _reference_of(info)
+    t = time.perf_counter()
+    res, V, F, times, iou = fit_stage(cams, masks, info, (occ.astype(bool), origin, vs), ref, args.iterations,
+                                      args.freeform)
+    elapsed = time.perf_counter() - t
+    require(len(V) == len(parts), run / "aligned.ply", "vertices", f"{len(V)} vertices, as the fitted body")
+    grey = np.full((len(V), 3), 200, np.uint8)
+    attrs = {"part": parts.astype(np.int32)}
+    io.write_ply(run / "avatar_fit.ply", V, F, colors=grey, vertex_attributes=attrs)
+    io.write_json(run / "fit.json", {
+        "method": "fit", "shape": res.shape, "body_pose": res.body_pose, "similarity": res.similarity,
+        "joints": res.joints, "cost": res.cost, "evaluations": res.evaluations, "rms_px": res.rms_px,
+        "silhouette_iou_mean": iou, "iterations": args.iterations, "freeform": args.freeform,
+        "timings_s": times, "elapsed_s": elapsed})
+    if args.method == "fit":
+        source, joints = "avatar_fit.ply", res.joints
+    else:
+        paper = io.read_json(run / "avatar_paper.json")
+        source, joints = f"avatar_{paper.get('avatar', 'paper')}.ply", io.read_json(run / "aligned.json")["joints"]
+    SV, SF, SC, sattrs = io.read_mesh(run / source, field="avatar")
+    io.write_ply(run / "avatar_shape.ply", SV, SF, colors=SC, vertex_attributes=sattrs)
+    io.write_json(run / "avatar_shape.json", {"method": args.method, "source": source, "joints": joints})
+    _info(f"fit: {res.evaluations} evaluations, rms {res.rms_px:.2f} px, silhouette IoU {iou:.3f}, phenotype "
+          + ", ".join(f"{x:.2f}" for x in res.shape) + f" in {elapsed:.2f} s; avatar_shape.ply = {source}")
 
 
 def cmd_color(args) -> None:
@@ -530,6 +597,8 @@ def cmd_export(args) -> None:
     require(C is not None, run / "avatar.ply", "colors", "per-vertex RGB (from the color stage)")
     info = io.read_json(run / "aligned.json")
     joints = info["joints"]
+    if (run / "avatar_shape.json").is_file():  # the joints of the shape the avatar has (fit or paper)
+        joints = io.read_json(run / "avatar_shape.json").get("joints", joints)
     missing = [j for j in export.JOINT_ORDER if j not in joints]
     require(not missing, run / "aligned.json", f"joints.{missing[0] if missing else ''}", "present")
     map_faces = map_bary = None
@@ -626,10 +695,15 @@ def avatar_metrics(run: Path, ds: io.Dataset | None) -> dict:
     if gt is not None and gt.is_file():
         gv, gf, _, _ = io.read_mesh(gt, field="ground truth")
         out.update(evaluate.surface_metrics(V, F, gv, gf))
-        for name, prefix in (("aligned.ply", "aligned"), ("avatar_paper.ply", "paper")):
+        for name, prefix in (("aligned.ply", "aligned"), ("avatar_paper.ply", "paper"), ("avatar_refined.ply", "refined"),
+                             ("avatar_fit.ply", "fit")):
             if (run / name).is_file():
                 av, af, _, _ = io.read_mesh(run / name)
                 out.update({f"{prefix}_{k}": v for k, v in evaluate.surface_metrics(av, af, gv, gf).items()})
+    if (run / "avatar_shape.json").is_file():
+        out["method"] = io.read_json(run / "avatar_shape.json").get("method", "")
+    if ds is not None and (ds.root / "gt" / "joints.json").is_file() and (run / "fit.json").is_file():
+        out["fit_mpjpe_m"] = skeleton_metrics(ds, io.read_json(run / "fit.json")["joints"]).get("mpjpe_m")
     _, _, C, _ = io.read_mesh(run / "avatar.ply")
     if C is not None and ds is not None and all(ds.background_path(c.id) for c in cams):
         masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
@@ -724,7 +798,7 @@ def cmd_evaluate(args) -> None:
                         "heldout_silhouette_iou": m["heldout_silhouette_iou"], "heldout_views": len(held.view_ids)})
     for name, stage in (("aligned.json", "align_reference"), ("reference/render.json", "render_reference"),
                         ("parts/divide.json", "divide_parts"), ("avatar_paper.json", "displace"),
-                        ("color.json", "color")):
+                        ("fit.json", "fit_body"), ("color.json", "color")):
         if (run / name).is_file():
             timings[stage] = io.read_json(run / name).get("elapsed_s")
     timings["evaluate"] = time.perf_counter() - t
@@ -832,6 +906,22 @@ def cmd_aggregate(args) -> None:
     _info(f"aggregated {len(rows)} runs into {out}")
 
 
+def cmd_check(args) -> None:
+    """Is the input set good enough to reconstruct? Prints the verdict and its reasons (one line
+    each), writes them as JSON (--out); exit status 3 when unusable (0 with --no-fail)."""
+    from avatar_steps import check
+
+    _check_resolution(args.resolution)
+    t = time.perf_counter()
+    res = check.check_folder(args.dataset, args.views, args.resolution, args.margin, args.threshold)
+    res.summary["elapsed_s"] = time.perf_counter() - t
+    if args.out:
+        io.write_json(args.out, {"dataset": str(args.dataset), **res.to_json()})
+    print("\n".join(res.lines()), flush=True)
+    if res.verdict == "unusable" and not args.no_fail:
+        raise SystemExit(3)
+
+
 def cmd_validate_config(args) -> None:
     """Check a workflow config against workflow/schemas/config.schema.yaml."""
     data = io.read_yaml(args.config)
@@ -930,6 +1020,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "(0: the paper's plain mean, every vertex on its own)")
     p.set_defaults(func=cmd_displace)
 
+    p = sub.add_parser("fit", help="the avatar by the fit method: the body model fitted to the silhouettes")
+    p.add_argument("run")
+    p.add_argument("--method", choices=["fit", "paper"], default="fit",
+                   help="which avatar becomes avatar_shape.ply: the fitted body (default; the lower surface "
+                        "error on every synthetic set) or the paper's mapping (the better of paper and refined)")
+    p.add_argument("--iterations", type=int, default=12, help="Levenberg-Marquardt iterations of the body fit")
+    p.add_argument("--freeform", type=int, default=3,
+                   help="iterations of the free-form refinement (Laplacian-regularised, inside the hull; 0: none)")
+    p.set_defaults(func=cmd_fit)
+
     p = sub.add_parser("avatar-figures", help="figures 10 and 16 and the error map of a run")
     p.add_argument("dataset")
     p.add_argument("run")
@@ -978,6 +1078,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--outputs", nargs="*", default=[])
     p.add_argument("command", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_guard)
+
+    p = sub.add_parser("check", help="the input check: good, doubtful or unusable, with the reasons")
+    p.add_argument("dataset")
+    p.add_argument("--views", type=int, default=None, help="check K views taken evenly (default: all)")
+    p.add_argument("--out", default=None, help="write the verdict, reasons and per-view numbers as JSON")
+    p.add_argument("--resolution", type=int, default=128, help="voxels of the check's hulls along the longest side")
+    p.add_argument("--margin", type=int, default=0, help="grow the silhouettes by N pixels before carving, as the "
+                   "hull stage does for a rough calibration")
+    p.add_argument("--threshold", type=float, default=None, help="segmentation threshold (Lab units)")
+    p.add_argument("--no-fail", action="store_true", help="exit 0 even when the set is unusable (workflows)")
+    p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("validate-config", help="check a workflow config against its schema")
     p.add_argument("config")

@@ -234,6 +234,68 @@ def _sample(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
 
 
+def silhouette_fields(masks) -> list:
+    """Per mask: its signed distance (pixels, > 0 outside) and the distance's gradient (gx, gy)."""
+    out = []
+    for m in masks:
+        s = signed_distance(m)
+        gy, gx = np.gradient(s)
+        out.append((s, gx.astype(np.float32), gy.astype(np.float32)))
+    return out
+
+
+def outline_moves(V, faces, cameras, fields, band_px: float = 2.0, max_step_px: float = 3.0, deadband_px: float = 0.0):
+    """Moves of the rendered outline's vertices onto each view's silhouette, as normal equations.
+
+    In each view the vertices on the mesh's rendered outline (within ``band_px``) and not hidden
+    move in the image plane, at their own depth, along the silhouette's distance gradient by the
+    signed distance to its outline (clipped to ``max_step_px``, less ``deadband_px``: within it, stay).
+    Returns (A (n, 3, 3), b (n, 3)): summed projectors normal to the lines of sight and their
+    projected moves, so that the least-squares move of vertex i solves ``A[i] d = b[i]``.
+    """
+    from avatar_steps.render import MeshRenderer
+
+    n = len(V)
+    normal_eq = np.zeros((n, 3, 3))
+    rhs = np.zeros((n, 3))
+    r = MeshRenderer(V, faces)
+    for cam, (sdf, gx, gy) in zip(cameras, fields):
+        g = r.render(cam, shade=False)
+        own = signed_distance(g.mask)
+        uv, z = cam.project(V)
+        ok = (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] <= cam.height - 1)
+        idx = np.nonzero(ok)[0]
+        o = _sample(own, uv[idx])
+        near = np.abs(o) < band_px
+        idx, o = idx[near], o[near]
+        if len(idx) == 0:
+            continue
+        # Only the front of the outline: the vertex must not be hidden behind the mesh.
+        p = np.clip(np.floor(uv[idx] + 0.5).astype(int), 0, [cam.width - 1, cam.height - 1])
+        d = g.depth[p[:, 1], p[:, 0]]
+        front = ~(z[idx] > d + 0.02)
+        idx, o = idx[front], o[front]
+        q = uv[idx]
+        # The mesh's own outline distance is subtracted: a vertex just inside its own outline
+        # is not asked to reach the silhouette's outline, only the outline itself is.
+        s = _sample(sdf, q) - o
+        gvec = np.stack([_sample(gx, q), _sample(gy, q)], axis=1)
+        gn = np.linalg.norm(gvec, axis=1, keepdims=True)
+        good = gn[:, 0] > 1e-3
+        idx, q, s, gvec, gn = idx[good], q[good], s[good], gvec[good], gn[good]
+        # Within the dead band the vertex is asked to stay (a zero move), not left free.
+        s = np.sign(s) * np.maximum(np.abs(s) - deadband_px, 0.0)
+        step = -np.clip(s, -max_step_px, max_step_px)[:, None] * gvec / gn
+        target = unproject(cam, q + step, z[idx])
+        ray = V[idx] - cam.center
+        ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+        Pk = np.eye(3)[None] - ray[:, :, None] * ray[:, None, :]
+        np.add.at(normal_eq, idx, Pk)
+        np.add.at(rhs, idx, np.einsum("nij,nj->ni", Pk, target - V[idx]))
+    r.release()
+    return normal_eq, rhs
+
+
 def refine_silhouettes(vertices, faces, cameras, masks, iterations: int = 4, band_px: float = 2.0,
                        max_step_px: float = 3.0, smooth_iterations: int = 4, rigid_parts=(), parts=None):
     """Snap the avatar's outline onto the silhouettes, view by view (beyond the paper).
@@ -244,47 +306,11 @@ def refine_silhouettes(vertices, faces, cameras, masks, iterations: int = 4, ban
     moves of all views are merged by least squares on the planes normal to the lines of
     sight, smoothed over the mesh, and applied; repeated ``iterations`` times.
     """
-    from avatar_steps.render import MeshRenderer
-
     V = np.asarray(vertices, float).copy()
     n = len(V)
-    sdfs = [signed_distance(m) for m in masks]
-    grads = []
-    for s in sdfs:
-        gy, gx = np.gradient(s)
-        grads.append((gx.astype(np.float32), gy.astype(np.float32)))
+    fields = silhouette_fields(masks)
     for _ in range(iterations):
-        r = MeshRenderer(V, faces)
-        normal_eq = np.zeros((n, 3, 3))
-        rhs = np.zeros((n, 3))
-        for cam, sdf, (gx, gy) in zip(cameras, sdfs, grads):
-            g = r.render(cam, shade=False)
-            own = signed_distance(g.mask)
-            uv, z = cam.project(V)
-            ok = (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] <= cam.height - 1)
-            idx = np.nonzero(ok)[0]
-            on_outline = np.abs(_sample(own, uv[idx])) < band_px
-            idx = idx[on_outline]
-            if len(idx) == 0:
-                continue
-            # Only the front of the outline: the vertex must not be hidden behind the avatar.
-            p = np.clip(np.floor(uv[idx] + 0.5).astype(int), 0, [cam.width - 1, cam.height - 1])
-            d = g.depth[p[:, 1], p[:, 0]]
-            idx = idx[~(z[idx] > d + 0.02)]
-            q = uv[idx]
-            s = _sample(sdf, q)
-            gvec = np.stack([_sample(gx, q), _sample(gy, q)], axis=1)
-            gn = np.linalg.norm(gvec, axis=1, keepdims=True)
-            good = gn[:, 0] > 1e-3
-            idx, q, s, gvec, gn = idx[good], q[good], s[good], gvec[good], gn[good]
-            step = -np.clip(s, -max_step_px, max_step_px)[:, None] * gvec / gn
-            target = unproject(cam, q + step, z[idx])
-            ray = V[idx] - cam.center
-            ray /= np.linalg.norm(ray, axis=1, keepdims=True)
-            Pk = np.eye(3)[None] - ray[:, :, None] * ray[:, None, :]
-            np.add.at(normal_eq, idx, Pk)
-            np.add.at(rhs, idx, np.einsum("nij,nj->ni", Pk, target - V[idx]))
-        r.release()
+        normal_eq, rhs = outline_moves(V, faces, cameras, fields, band_px, max_step_px)
         moved = np.trace(normal_eq, axis1=1, axis2=2) > 0
         disp = np.zeros((n, 3))
         disp[moved] = np.linalg.solve(normal_eq[moved] + 1e-3 * np.eye(3)[None], rhs[moved][..., None])[..., 0]

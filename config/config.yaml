@@ -15,4 +15,6 @@ segment:
 reference:
   shape: null          # Anny phenotype of the reference body (6 values 0..1); null = neutral
   faces: null          # decimate to about this many triangles (the paper's Hiro: 8554); null = 27420
+reshape:
+  method: fit          # avatar.ply from the fitted body (fit) or the paper's mapping (paper); both written
 results: results

@@ -5,7 +5,7 @@
 rule color:
     input:
         dataset=dataset_input,
-        shape=rules.displace.output.shape,
+        shape=rules.fit_body.output.shape,
         masks=rules.visual_hull.output.masks,
     output:
         avatar=f"{run_dir()}/avatar.ply",
@@ -29,6 +29,7 @@ rule export:
     input:
         avatar=rules.color.output.avatar,
         aligned=rules.align_reference.output.info,
+        choice=rules.fit_body.output.choice,
     output:
         glb=f"{run_dir()}/avatar.glb",
     params:

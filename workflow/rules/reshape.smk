@@ -30,7 +30,6 @@ rule displace:
         reference=rules.render_reference.output.views,
         parts=rules.divide_parts.output.parts,
     output:
-        shape=f"{run_dir()}/avatar_shape.ply",
         paper=f"{run_dir()}/avatar_paper.ply",
         refined=f"{run_dir()}/avatar_refined.ply",
         info=f"{run_dir()}/avatar_paper.json",
@@ -47,6 +46,34 @@ rule displace:
         runtime=10,
     shell:
         "{params.guard} displace {params.run} 2> {log}"
+
+
+rule fit_body:
+    input:
+        aligned=rules.align_reference.output.aligned,
+        info=rules.align_reference.output.info,
+        hull=rules.visual_hull.output.hull,
+        masks=rules.visual_hull.output.masks,
+        paper=rules.displace.output.info,
+    output:
+        fit=f"{run_dir()}/avatar_fit.ply",
+        info=f"{run_dir()}/fit.json",
+        shape=f"{run_dir()}/avatar_shape.ply",
+        choice=f"{run_dir()}/avatar_shape.json",
+    params:
+        guard=guard_prefix,
+        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        method=config.get("reshape", {}).get("method", "fit"),
+    log:
+        f"{RESULTS}/logs/fit_body/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/fit_body/{{dataset}}_v{{views}}_r{{resolution}}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    shell:
+        "{params.guard} fit {params.run} --method {params.method} 2> {log}"
 
 
 rule avatar_figures:

@@ -74,6 +74,15 @@ properties:
         description: decimate the reference to about this many triangles (the paper's Hiro had 8554)
         type: [integer, "null"]
         minimum: 500
+  reshape:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      method:
+        description: the avatar's shape (avatar.ply) by the body model fitted to the silhouettes (fit) or the paper's 2D mapping (paper); both are written
+        enum: [fit, paper]
+        default: fit
   keep_failed:
     description: keep going past a run a stage refuses, recording it (sweeps)
     type: boolean

@@ -1,0 +1,465 @@
+"""Beyond the paper: the body model itself fitted to the silhouettes (``--method fit``).
+
+The paper reshapes its reference by a 2D mapping per body part, which assumes a
+vertex keeps its depth. Here the reference body is instead *fitted*: starting
+from the paper's aligned reference (:func:`avatar_steps.reference.align`), its
+phenotype (the 6 Anny shape values), the rotations of its limbs and a global
+similarity are found by robust non-linear least squares (SciPy's
+Levenberg-Marquardt on Huber-reweighted normal equations) so that the projected body and the
+masks agree in both directions, in every view:
+
+* **body outside the mask**: every model vertex must project inside every
+  silhouette (that is the visual-hull constraint); residual = the mask's outside
+  distance transform at the projected vertex (pixels, zero inside);
+* **mask not covered by the body**: every outline pixel of a mask should have a
+  projected vertex on it; residual = the signed distance, along the outline's
+  normal, from the outline pixel to the nearest projected vertex (pixels).
+
+Jacobians: the vertices' derivatives by batched finite differences of the body
+model (one call for every parameter), chained analytically through the
+projection and the distance transforms' gradients. A free-form refinement then
+moves the full mesh's outline onto the silhouettes
+(:func:`avatar_steps.mapping.refine_silhouettes`), regularised by the mesh
+Laplacian and kept inside the visual hull.
+
+Frames: world metres, +Y up; pixels with (0, 0) the centre of the top-left pixel.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from avatar_steps import body as body_mod
+from avatar_steps.cameras import Camera
+
+# Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
+# skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
+FIT_BONES = (
+    "spine02", "spine03", "neck01", "neck02",
+    "upperleg01.L", "lowerleg01.L", "foot.L", "upperleg01.R", "lowerleg01.R", "foot.R",
+    "upperarm01.L", "lowerarm01.L", "wrist.L", "upperarm01.R", "lowerarm01.R", "wrist.R",
+)
+SAMPLE_SPACING_M = 0.03    # one fitted vertex per 3 cm cell of the body: about 2000 points
+OUTLINE_STRIDE = 2         # every second outline pixel of each mask
+HUBER_PX = 2.0             # the robust loss turns linear beyond this many pixels
+POSE_PRIOR = 4.0           # pixels of residual per radian of limb rotation away from the start
+SHAPE_PRIOR = 2.0          # pixels per unit of phenotype away from the start
+FD_STEP = 1e-3             # finite-difference step (radians, phenotype units)
+
+
+@dataclass
+class FitResult:
+    """The fitted body: full-mesh vertices (world), its parameters and how the fit went."""
+
+    vertices: np.ndarray          # (N, 3) the full Anny mesh, world metres
+    joints: dict                  # HAnim joints of the fitted body, world metres
+    shape: np.ndarray             # (6,) phenotype
+    body_pose: np.ndarray         # (64, 3) the model's local rotation vectors
+    similarity: dict              # scale, rotation (3, 3), translation (3,) of the placement
+    cost: list = field(default_factory=list)   # [start, end] robust cost (pixels^2 / 2)
+    evaluations: int = 0
+    rms_px: float = 0.0           # rms of the data residuals at the end
+
+
+def sample_vertices(vertices: np.ndarray, spacing: float = SAMPLE_SPACING_M) -> np.ndarray:
+    """Indices of about one vertex per ``spacing`` cube of the surface (deterministic)."""
+    cell = np.floor((vertices - vertices.min(0)) / spacing).astype(np.int64)
+    _, first = np.unique(cell, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def outline_samples(mask: np.ndarray, stride: int = OUTLINE_STRIDE):
+    """Outline pixels of a silhouette (u, v) and their outward unit normals (from the distance field)."""
+    import cv2
+
+    from avatar_steps.mapping import signed_distance
+
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    pts = np.concatenate([c[::stride, 0, :] for c in contours]).astype(np.float64)
+    sdf = signed_distance(mask)
+    gy, gx = np.gradient(sdf)
+    p = pts.astype(np.int64)
+    n = np.stack([gx[p[:, 1], p[:, 0]], gy[p[:, 1], p[:, 0]]], axis=1).astype(np.float64)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    ok = norm[:, 0] > 1e-6
+    return pts[ok], n[ok] / norm[ok]
+
+
+def _bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    from avatar_steps.mapping import _sample
+
+    return _sample(img, uv)
+
+
+def _projection_jacobian(cam: Camera, X: np.ndarray):
+    """uv (N, 2) and d uv / d X (N, 2, 3) of a pinhole camera (distortion ignored in the derivative)."""
+    xc = cam.to_camera(X)
+    z = xc[:, 2]
+    fx, fy = cam.K[0, 0], cam.K[1, 1]
+    J = np.zeros((len(X), 2, 3))
+    J[:, 0, 0] = fx / z
+    J[:, 0, 2] = -fx * xc[:, 0] / z ** 2
+    J[:, 1, 1] = fy / z
+    J[:, 1, 2] = -fy * xc[:, 1] / z ** 2
+    uv, _ = cam.project(X)
+    return uv, J @ cam.R
+
+
+class _SubsetBody:
+    """The body model's vertices at a subset of its vertices, for many parameter rows at once.
+
+    body-models blends the phenotype's shape targets over the whole mesh on every call
+    (~0.1 s); here the targets are blended once per distinct phenotype and only at the
+    sampled vertices (the library's own identity state otherwise, checked in the tests).
+    """
+
+    def __init__(self, idx: np.ndarray):
+        from body_models.anny import _core as core  # pinned body-models==0.26.2
+
+        self.m = body_mod.model()
+        self.core = core
+        a = self.m._assets
+        self.idx = np.asarray(idx)
+        S = np.asarray(a.blendshapes).shape[0]
+        self.targets = np.ascontiguousarray(np.asarray(a.blendshapes)[:, self.idx, :].reshape(S, -1))
+        self.template = np.asarray(a.template_vertices)
+
+    def identity(self, shapes: np.ndarray) -> dict:
+        a = self.m._assets
+        coeff, rest_skeleton = self.core._prepare_identity_state(
+            xp=self.m._runtime.xp, template_bone_heads=a.template_bone_heads, template_bone_tails=a.template_bone_tails,
+            bone_heads_blendshapes=a.bone_heads_blendshapes, bone_tails_blendshapes=a.bone_tails_blendshapes,
+            bone_rolls_rotmat=a.bone_rolls_rotmat, phenotype_mask=a.phenotype_mask, anchors=a.anchors,
+            y_axis=a.y_axis, degenerate_rotation=a.degenerate_rotation,
+            extrapolate_phenotypes=self.m.extrapolate_phenotypes, shape=shapes)
+        coeff = np.asarray(coeff)
+        rest = np.repeat(self.template[None], len(shapes), axis=0)
+        rest[:, self.idx] += (coeff @ self.targets).reshape(len(shapes), -1, 3)
+        return {"rest_skeleton_transforms": np.asarray(rest_skeleton), "rest_vertices": rest}
+
+    def vertices(self, params: dict) -> np.ndarray:
+        """(B, n, 3) model-frame vertices at the subset; rows with equal shapes share one identity."""
+        shapes = np.asarray(params["shape"], float)
+        uniq, inv = np.unique(shapes, axis=0, return_inverse=True)
+        ident = self.identity(uniq)
+        ident = {k: v[inv.ravel()] for k, v in ident.items()}
+        p = {k: v for k, v in params.items() if k != "shape"}
+        return np.asarray(self.m.forward_vertices(**p, identity=ident, vertex_indices=self.idx))
+
+
+class _Problem:
+    """Residuals and Jacobian of the silhouette fit for one set of views."""
+
+    def __init__(self, cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, idx):
+        import cv2
+
+        from avatar_steps.mapping import signed_distance
+
+        self.m = body_mod.model()
+        names = list(self.m.joint_names)
+        rows = {j: r for r, j in enumerate(self.m.pose_joint_indices["body_pose"])}
+        self.pose_rows = [rows[names.index(b)] for b in FIT_BONES]
+        self.subset = _SubsetBody(idx)
+        self.cams = cameras
+        self.idx = idx
+        self.shape0 = np.asarray(shape0, float).reshape(6)
+        self.pose0 = np.asarray(body_pose0, float).reshape(-1, 3)
+        self.A = scale0 * np.asarray(rotation0, float) @ body_mod.MODEL_TO_WORLD  # model -> world linear part
+        self.t0 = np.asarray(translation0, float)
+        self.fields = []
+        for mk in masks:
+            d_out = np.maximum(signed_distance(mk), 0.0).astype(np.float32)
+            gx = cv2.Sobel(d_out, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
+            gy = cv2.Sobel(d_out, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
+            q, n = outline_samples(mk)
+            self.fields.append((d_out, gx, gy, q, n))
+        self.n_pose = 3 * len(FIT_BONES)
+        self.centre = self.model_world(self.x0()[None])[0].mean(0)
+
+    def x0(self) -> np.ndarray:
+        return np.concatenate([self.shape0, self.pose0[self.pose_rows].ravel(), np.zeros(7)])
+
+    def _params(self, X: np.ndarray) -> dict:
+        B = len(X)
+        pose = np.repeat(self.pose0[None], B, axis=0)
+        pose[:, self.pose_rows] = X[:, 6:6 + self.n_pose].reshape(B, -1, 3)
+        p = self.m.get_rest_pose(batch_dims=(B,))
+        p["shape"] = X[:, :6]
+        p["body_pose"] = pose
+        return p
+
+    def model_world(self, X: np.ndarray, full: bool = False) -> np.ndarray:
+        """World vertices (B, N, 3) before the global similarity, for parameter rows X (B, P)."""
+        p = self._params(X)
+        v = np.asarray(self.m.forward_vertices(**p)) if full else self.subset.vertices(p)
+        return v @ self.A.T + self.t0
+
+    def similarity(self, g: np.ndarray):
+        """(scale, rotation, translation) of the global correction g = (rotvec 3, shift 3, log scale)."""
+        return float(np.exp(g[6])), Rotation.from_rotvec(g[:3]).as_matrix(), g[3:6]
+
+    def place(self, W: np.ndarray, g: np.ndarray) -> np.ndarray:
+        s, R, tau = self.similarity(g)
+        return s * (W - self.centre) @ R.T + self.centre + tau
+
+    def vertices(self, x: np.ndarray) -> np.ndarray:
+        return self.place(self.model_world(x[None])[0], x[-7:])
+
+    def vertex_jacobian(self, x: np.ndarray):
+        """V (N, 3) and dV/dx (N, 3, P): the body model by one batched finite difference."""
+        P = len(x)
+        k = 6 + self.n_pose
+        X = np.repeat(x[None], k + 1, axis=0)
+        X[1:, :k] += FD_STEP * np.eye(k)
+        W = self.model_world(X)
+        V = self.place(W[0], x[-7:])
+        s, R, _ = self.similarity(x[-7:])
+        J = np.zeros((len(V), 3, P))
+        J[:, :, :k] = np.moveaxis((W[1:] - W[0]) / FD_STEP, 0, 2)
+        J[:, :, :k] = s * np.einsum("ij,njp->nip", R, J[:, :, :k])
+        # The global correction, by finite differences of the cheap placement.
+        for c in range(7):
+            g = x[-7:].copy()
+            g[c] += FD_STEP
+            J[:, :, k + c] = (self.place(W[0], g) - V) / FD_STEP
+        return V, J
+
+    def residuals(self, V: np.ndarray, J: np.ndarray | None = None):
+        res, jac = [], []
+        for cam, (d_out, gx, gy, q, n) in zip(self.cams, self.fields):
+            uv, Jp = _projection_jacobian(cam, V)
+            # Body outside the mask: the outside distance at every projected vertex.
+            res.append(_bilinear(d_out, uv))
+            if J is not None:
+                gvec = np.stack([_bilinear(gx, uv), _bilinear(gy, uv)], axis=1)
+                jac.append(np.einsum("na,nab,nbp->np", gvec, Jp, J))
+            # Mask not covered: each outline pixel to its nearest projected vertex, along the normal.
+            if len(q):
+                from scipy.spatial import cKDTree
+
+                _, j = cKDTree(uv).query(q)
+                res.append(np.einsum("ka,ka->k", uv[j] - q, n))
+                if J is not None:
+                    jac.append(np.einsum("ka,kab,kbp->kp", n, Jp[j], J[j]))
+        r = np.concatenate(res)
+        return (r, np.concatenate(jac)) if J is not None else r
+
+    def prior(self, x: np.ndarray):
+        k = 6 + self.n_pose
+        r = np.concatenate([SHAPE_PRIOR * (x[:6] - self.shape0), POSE_PRIOR * (x[6:k] - self.x0()[6:k])])
+        Jr = np.zeros((k, len(x)))
+        Jr[:6, :6] = SHAPE_PRIOR * np.eye(6)
+        Jr[6:k, 6:k] = POSE_PRIOR * np.eye(k - 6)
+        return r, Jr
+
+
+def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12) -> FitResult:
+    """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
+
+    Parameters
+    ----------
+    cameras, masks : the views; masks (H, W) bool.
+    shape0, body_pose0, scale0, rotation0, translation0 : the start, as the aligned reference's
+        ``aligned.json`` gives it (phenotype (6,), body pose (64, 3) local rotation vectors, and the
+        placement ``world = scale * rotation @ model_to_world(model) + translation``).
+    max_iterations : Levenberg-Marquardt iterations (each one Jacobian).
+    """
+    m = body_mod.model()
+    # Sampled on the template mesh: the same vertices whatever the start.
+    idx = sample_vertices(np.asarray(m._assets.template_vertices))
+    prob = _Problem(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, idx)
+
+    def evaluate(x, want_jac):
+        if want_jac:
+            V, J = prob.vertex_jacobian(x)
+            r, Jd = prob.residuals(V, J)
+        else:
+            r, Jd = prob.residuals(prob.vertices(x)), None
+        rp, Jp = prob.prior(x)
+        return np.concatenate([r, rp]), None if Jd is None else np.vstack([Jd, Jp])
+
+    x0 = prob.x0()
+    x0[:6] = np.clip(x0[:6], 0.0, 1.0)
+    x, evaluations, costs = levenberg_marquardt(evaluate, x0, lower=_bounds(len(x0))[0], upper=_bounds(len(x0))[1],
+                                                max_iterations=max_iterations)
+    r = evaluate(x, False)[0]
+    n_data = len(r) - (6 + prob.n_pose)
+    # The fitted full mesh and its joints, placed as the sampled vertices were.
+    pp = prob._params(x[None])
+    g = x[-7:]
+    verts = prob.place(np.asarray(m.forward_vertices(**pp))[0] @ prob.A.T + prob.t0, g)
+    T = np.asarray(m.forward_skeleton(**pp))[0]
+    heads = prob.place(T[:, :3, 3] @ prob.A.T + prob.t0, g)
+    Tw = np.tile(np.eye(4), (len(T), 1, 1))
+    Tw[:, :3, 3] = heads
+    joints = body_mod.hanim_joints(Tw, verts)
+    s, R, tau = prob.similarity(g)
+    sim = {"scale": float(s * scale0), "rotation": R @ np.asarray(rotation0, float),
+           "translation": s * (np.asarray(translation0, float) - prob.centre) @ R.T + prob.centre + tau}
+    return FitResult(verts, joints, x[:6].copy(), pp["body_pose"][0].copy(), sim, [costs[0], costs[-1]],
+                     evaluations, float(np.sqrt(np.mean(r[:n_data] ** 2))))
+
+
+def _bounds(n: int):
+    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    lo[:6], hi[:6] = 0.0, 1.0  # the phenotype's range
+    return lo, hi
+
+
+def levenberg_marquardt(evaluate, x0, lower, upper, max_iterations: int = 12, huber: float = HUBER_PX,
+                        tol: float = 1e-4):
+    """Robust (Huber, iteratively reweighted) Levenberg-Marquardt within bounds.
+
+    ``evaluate(x, want_jac) -> (r, J or None)``. Each iteration solves the damped,
+    reweighted normal equations (P x P, SciPy's Cholesky), so its cost is that of one
+    Jacobian and one or two residual evaluations, whatever the number of residuals.
+    Returns (x, residual evaluations, robust cost after every accepted step).
+    """
+    from scipy.linalg import cho_factor, cho_solve
+
+    x = np.clip(np.asarray(x0, float), lower, upper)
+    r, J = evaluate(x, True)
+    cost = 0.5 * float(np.sum(_huber(r, huber)))
+    costs, evaluations, lam = [cost], 1, 1e-3
+    for _ in range(max_iterations):
+        a = np.abs(r)
+        w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
+        A = J.T @ (w[:, None] * J)
+        g = J.T @ (w * r)
+        d = np.maximum(np.diag(A), 1e-9)
+        accepted = False
+        while lam < 1e8:
+            dx = -cho_solve(cho_factor(A + lam * np.diag(d)), g)
+            xn = np.clip(x + dx, lower, upper)
+            rn, _ = evaluate(xn, False)
+            evaluations += 1
+            cn = 0.5 * float(np.sum(_huber(rn, huber)))
+            if cn < cost:
+                accepted = True
+                break
+            lam *= 5.0
+        if not accepted:
+            break
+        gain = (cost - cn) / cost
+        x, cost, lam = xn, cn, max(lam / 3.0, 1e-7)
+        costs.append(cost)
+        if gain < tol:
+            break
+        r, J = evaluate(x, True)
+        evaluations += 1
+    return x, evaluations, costs
+
+
+def _huber(r: np.ndarray, k: float = HUBER_PX) -> np.ndarray:
+    a = np.abs(r) / k
+    return k * k * np.where(a <= 1, a * a, 2 * a - 1)
+
+
+def mesh_laplacian(faces: np.ndarray, n: int):
+    """The mesh's uniform (graph) Laplacian ``I - D^-1 A`` as a sparse (n, n) matrix."""
+    import scipy.sparse as sp
+
+    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2], faces[:, 1], faces[:, 2], faces[:, 0]])
+    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0], faces[:, 0], faces[:, 1], faces[:, 2]])
+    A = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    A.data[:] = 1.0  # duplicates (edges of two triangles) count once
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return sp.identity(n, format="csr") - sp.diags(1.0 / np.maximum(deg, 1)) @ A
+
+
+def hull_distance(occupancy: np.ndarray, origin, voxel_size: float):
+    """Distance (metres) outside a hull, per voxel, and its gradient: for keeping points inside."""
+    from scipy.ndimage import distance_transform_edt
+
+    d = distance_transform_edt(~occupancy) * voxel_size
+    return d, np.stack(np.gradient(d, voxel_size), axis=-1), np.asarray(origin, float), float(voxel_size)
+
+
+def _trilinear(field: np.ndarray, X: np.ndarray, origin, voxel_size) -> np.ndarray:
+    from scipy.ndimage import map_coordinates
+
+    c = ((X - origin) / voxel_size - 0.5).T  # voxel centres at integer coordinates
+    if field.ndim == 3:
+        return map_coordinates(field, c, order=1, mode="nearest")
+    return np.stack([map_coordinates(field[..., k], c, order=1, mode="nearest") for k in range(field.shape[-1])], 1)
+
+
+def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int = 3, laplacian: float = 30.0,
+                   deadband_px: float = 0.0, band_px: float = 1.5, max_step_px: float = 2.0) -> np.ndarray:
+    """Free-form refinement of the fitted surface: vertex offsets onto the silhouettes.
+
+    Each iteration moves the rendered outline's vertices onto the silhouettes where they
+    disagree by more than ``deadband_px`` (:func:`avatar_steps.mapping.outline_moves`), then
+    solves for offsets D of all vertices minimising ``sum_i w_i |D_i - d_i|^2 + laplacian *
+    |L D|^2`` (L the mesh Laplacian, so the offsets are smooth and the fitted detail is kept),
+    and pulls any vertex more than one voxel outside the visual hull back onto it.
+
+    ``hull``: (occupancy, origin, voxel_size) or None.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from avatar_steps import mapping
+
+    V = np.asarray(vertices, float).copy()
+    n = len(V)
+    L = mesh_laplacian(faces, n)
+    LtL = (L.T @ L).tocsc()
+    fields = mapping.silhouette_fields(masks)
+    hd = hull_distance(*hull) if hull is not None else None
+    for _ in range(iterations):
+        A3, b3 = mapping.outline_moves(V, faces, cameras, fields, band_px, max_step_px, deadband_px)
+        moved = np.trace(A3, axis1=1, axis2=2) > 0
+        if not moved.any():
+            break
+        d = np.zeros((n, 3))
+        d[moved] = np.linalg.solve(A3[moved] + 1e-3 * np.eye(3)[None], b3[moved][..., None])[..., 0]
+        # A small pull to zero keeps shells the outline never reaches (eyes, teeth) in place.
+        lu = splu((sp.diags(moved.astype(float) + 1e-4) + laplacian * LtL).tocsc())
+        V += lu.solve(d * moved[:, None])
+        if hd is not None:
+            dist, grad, origin, vs = hd
+            out = _trilinear(dist, V, origin, vs)
+            far = out > vs
+            if far.any():
+                g = _trilinear(grad, V[far], origin, vs)
+                g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)
+                V[far] -= (out[far] - vs)[:, None] * g
+    return V
+
+
+def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iterations: int = 12, freeform: int = 3):
+    """The fit method end to end: the body fitted to the silhouettes, then its free-form refinement.
+
+    Parameters
+    ----------
+    cameras, masks : the views.
+    start : the aligned reference's state (``aligned.json``): shape, body_pose, scale, rotation,
+        translation.
+    hull : (occupancy, origin, voxel_size) the visual hull the refinement keeps to, or None.
+    reference : a decimated :class:`avatar_steps.reference.Reference` whose topology the avatar
+        keeps, or None for the full body mesh.
+    iterations, freeform : Levenberg-Marquardt iterations; free-form refinement iterations (0: none).
+
+    Returns
+    -------
+    (FitResult, vertices (N, 3), faces (F, 3), timings_s dict)
+    """
+    t = time.perf_counter()
+    res = fit_body(cameras, masks, start["shape"], start["body_pose"], start["scale"], start["rotation"],
+                   start["translation"], max_iterations=iterations)
+    t_fit = time.perf_counter() - t
+    if reference is not None and reference.map_faces is not None:
+        V, F = reference.follow(res.vertices), reference.faces
+    else:
+        V, F = res.vertices, body_mod._rig()[2]
+    t = time.perf_counter()
+    if freeform > 0:
+        V = refine_surface(V, F, cameras, masks, hull, freeform)
+    return res, V, F, {"fit_body": t_fit, "fit_freeform": time.perf_counter() - t}
