@@ -94,6 +94,56 @@ def model():
     return ANNY(model_path=str(anny_model_path()))
 
 
+def identity(shapes, vertex_indices=None) -> dict:
+    """The model's phenotype-dependent state (rest skeleton, rest vertices) for shapes (B, 6).
+
+    body-models blends its 624 shape targets through a copy of the whole target array on every
+    forward call (~0.3 s); here they are blended from the stored (contiguous) array, only at
+    ``vertex_indices`` when given (the other rest vertices are then the template's and must not
+    be skinned). Same numbers as the library's ``prepare_identity`` (tests/test_fit.py).
+    """
+    from body_models.anny import _core as core  # pinned body-models==0.26.2
+
+    m = model()
+    a = m._assets
+    shapes = np.asarray(shapes, np.float64).reshape(-1, 6)
+    coeff, rest_skeleton = core._prepare_identity_state(
+        xp=m._runtime.xp, template_bone_heads=a.template_bone_heads, template_bone_tails=a.template_bone_tails,
+        bone_heads_blendshapes=a.bone_heads_blendshapes, bone_tails_blendshapes=a.bone_tails_blendshapes,
+        bone_rolls_rotmat=a.bone_rolls_rotmat, phenotype_mask=a.phenotype_mask, anchors=a.anchors,
+        y_axis=a.y_axis, degenerate_rotation=a.degenerate_rotation,
+        extrapolate_phenotypes=m.extrapolate_phenotypes, shape=shapes)
+    coeff = np.asarray(coeff)
+    template = np.asarray(a.template_vertices)
+    rest = np.repeat(template[None], len(shapes), axis=0)
+    targets = _targets(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
+    sel = slice(None) if vertex_indices is None else np.asarray(vertex_indices)
+    rest[:, sel] += (coeff.astype(np.float32) @ targets).reshape(len(shapes), -1, 3)
+    return {"rest_skeleton_transforms": np.asarray(rest_skeleton), "rest_vertices": rest}
+
+
+@lru_cache(maxsize=2)
+def _targets(vertex_indices: tuple | None) -> np.ndarray:
+    b = np.asarray(model()._assets.blendshapes)
+    if vertex_indices is not None:
+        b = b[:, list(vertex_indices), :]
+    return np.ascontiguousarray(b.reshape(b.shape[0], -1))  # a view when contiguous (float32, as stored)
+
+
+def forward(params: dict, skeleton: bool = False, vertex_indices=None):
+    """The model's vertices (B, N, 3) (or bone transforms (B, J, 4, 4)) in its own frame, from
+    ``params`` as ``get_rest_pose`` gives them (with ``shape``), rows with one shape sharing its state."""
+    m = model()
+    shapes = np.asarray(params["shape"], np.float64).reshape(-1, 6)
+    uniq, inv = np.unique(shapes, axis=0, return_inverse=True)
+    ident = identity(uniq, vertex_indices)
+    ident = {k: v[inv.ravel()] for k, v in ident.items()}
+    p = {k: v for k, v in params.items() if k != "shape"}
+    if skeleton:
+        return np.asarray(m.forward_skeleton(**p, identity=ident))
+    return np.asarray(m.forward_vertices(**p, identity=ident, vertex_indices=vertex_indices))
+
+
 @lru_cache(maxsize=1)
 def _rig():
     m = model()
@@ -184,7 +234,7 @@ def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
     rotations_deg = dict(rotations_deg or {})
     directions = dict(directions or {})
     if rotations_deg or directions:
-        rest = np.asarray(m.forward_skeleton(**p))[0]
+        rest = forward(p, skeleton=True)[0]
         G = rest[:, :3, :3]
         heads = rest[:, :3, 3]
         idx = {n: i for i, n in enumerate(names)}
@@ -219,8 +269,8 @@ def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
             else:
                 delta[j] = Dp
         p["body_pose"] = body_pose
-    verts = np.asarray(m.forward_vertices(**p))[0] @ MODEL_TO_WORLD.T
-    T = np.asarray(m.forward_skeleton(**p))[0]
+    verts = forward(p)[0] @ MODEL_TO_WORLD.T
+    T = forward(p, skeleton=True)[0]
     W = np.eye(4)
     W[:3, :3] = MODEL_TO_WORLD
     return Posed(verts, W @ T, {k: np.asarray(v).copy() for k, v in p.items()})

@@ -11,6 +11,7 @@ import argparse
 import re
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -84,20 +85,24 @@ def dataset_cameras(dataset: io.Dataset, masks=None):
     return cams, {"source": "turntable", **info}
 
 
-def segment_views(dataset: io.Dataset, cams, params):
-    """Silhouettes of the given views: the given masks when present, else background subtraction."""
+def segment_views(dataset: io.Dataset, cams, params, images: list | None = None):
+    """Silhouettes of the given views: the given masks when present, else background subtraction.
+
+    ``images``: a list that receives each view's decoded image (so it is decoded once)."""
     from avatar_steps import silhouette
 
     masks = []
     for c in cams:
         size = (c.width, c.height)
         mp = dataset.mask_path(c.id)
+        if images is not None:
+            images.append(io.read_image(dataset.image_path(c.id), size, field="image"))
         if mp is not None:
             m = io.read_mask(mp, size, field="mask")
             src = mp
         else:
             ip = dataset.image_path(c.id)
-            img = io.read_image(ip, size, field="image")
+            img = images[-1] if images is not None else io.read_image(ip, size, field="image")
             bp = dataset.background_path(c.id)
             require(bp is not None, dataset.root / "backgrounds" / f"{c.id}.png", "background",
                     f"a background plate for view '{c.id}' (or a given mask in masks/)")
@@ -209,7 +214,7 @@ def _carve(hull, cams, masks, args):
         raise InputError("(silhouettes and cameras)", "visual_hull", str(e)) from None
 
 
-def _write_run(out: Path, cams, masks, h, timings, args) -> None:
+def _write_run(out: Path, cams, masks, h, timings, args, mesh=None) -> None:
     from avatar_steps import hull
 
     out.mkdir(parents=True, exist_ok=True)
@@ -217,7 +222,7 @@ def _write_run(out: Path, cams, masks, h, timings, args) -> None:
     io.write_cameras(out / "cameras.json", cams)
     io.write_hull(out / "hull.npz", h.occupancy, h.grid.origin, h.grid.voxel_size,
                   backend=np.array(args.backend), conservative=np.array(bool(args.conservative)))
-    v, f = hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
+    v, f = mesh if mesh is not None else hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
     io.write_ply(out / "hull_mesh.ply", v, f)
     io.write_json(out / "timings.json", {"timings_s": timings})
 
@@ -339,11 +344,17 @@ def cmd_align(args) -> None:
     elapsed = time.perf_counter() - t
     io.write_ply(run / "aligned.ply", al.vertices, al.faces, colors=reference.PART_COLORS[al.parts],
                  vertex_attributes={"part": al.parts.astype(np.int32)})
-    io.write_json(run / "aligned.json", {
-        "joints": al.joints, "parts": list(__import__("avatar_steps.body", fromlist=["PARTS"]).PARTS),
-        "shape": ref.shape, "faces": int(len(al.faces)), "scale": al.scale, "rotation": al.rotation,
-        "translation": al.translation, "body_pose": al.params["body_pose"][0], "elapsed_s": elapsed})
+    io.write_json(run / "aligned.json", {**aligned_info(ref, al), "elapsed_s": elapsed})
     _info(f"aligned reference: {len(al.faces)} faces, scale {al.scale:.3f}")
+
+
+def aligned_info(ref, al) -> dict:
+    """aligned.json's content: the posed joints and the state a fit or an export starts from."""
+    from avatar_steps.body import PARTS
+
+    return {"joints": al.joints, "parts": list(PARTS), "shape": ref.shape, "faces": int(len(al.faces)),
+            "scale": al.scale, "rotation": al.rotation, "translation": al.translation,
+            "body_pose": al.params["body_pose"][0]}
 
 
 def cmd_render_reference(args) -> None:
@@ -590,7 +601,7 @@ def cmd_color(args) -> None:
 
 def cmd_export(args) -> None:
     """avatar.glb: the coloured avatar skinned to the HAnim skeleton (glTF 2.0, Y up, metres)."""
-    from avatar_steps import export, reference
+    from avatar_steps import export
 
     run = Path(args.run)
     V, F, C, _ = io.read_mesh(run / "avatar.ply", field="avatar")
@@ -601,19 +612,26 @@ def cmd_export(args) -> None:
         joints = io.read_json(run / "avatar_shape.json").get("joints", joints)
     missing = [j for j in export.JOINT_ORDER if j not in joints]
     require(not missing, run / "aligned.json", f"joints.{missing[0] if missing else ''}", "present")
-    map_faces = map_bary = None
-    if info.get("faces") and info["faces"] != len(__import__("avatar_steps.body", fromlist=["x"])._rig()[2]):
-        ref = reference.make_reference(info.get("shape"), info["faces"])
-        require(len(ref.vertices) == len(V), run / "avatar.ply", "vertices", "the aligned reference's vertex count")
-        map_faces, map_bary = ref.map_faces, ref.map_bary
-    jn, w = export.skin_weights(map_faces, map_bary)
-    require(len(jn) == len(V), run / "avatar.ply", "vertices", f"{len(jn)} vertices, as the reference body")
+    ref = _reference_of(info)
+    require(ref is None or len(ref.vertices) == len(V), run / "avatar.ply", "vertices",
+            "the aligned reference's vertex count")
+    av = skinned_avatar(V, F, C, joints, ref)
+    require(av is not None, run / "avatar.ply", "vertices", "as many vertices as the reference body")
+    export.write_glb(run / "avatar.glb", av)
+    _info(f"avatar.glb: {len(V)} vertices, {len(av.joint_names)} joints")
+
+
+def skinned_avatar(V, F, C, joints: dict, ref=None):
+    """The avatar skinned to the HAnim joints (the reference body's weights), or None on a vertex mismatch."""
+    from avatar_steps import export
+
+    jn, w = export.skin_weights(*((ref.map_faces, ref.map_bary) if ref is not None else (None, None)))
+    if len(jn) != len(V):
+        return None
     parents = export.hanim_parents()
     names = export.JOINT_ORDER
-    av = export.SkinnedAvatar(V, F, C, names, np.array([joints[n] for n in names]),
-                              [names.index(parents[n]) if parents[n] else -1 for n in names], jn, w)
-    export.write_glb(run / "avatar.glb", av)
-    _info(f"avatar.glb: {len(V)} vertices, {len(names)} joints")
+    return export.SkinnedAvatar(V, F, C, names, np.array([joints[n] for n in names]),
+                                [names.index(parents[n]) if parents[n] else -1 for n in names], jn, w)
 
 
 def cmd_animate(args) -> None:
@@ -841,18 +859,46 @@ def _summary(m: dict) -> str:
     return "metrics: " + ", ".join(f"{k}={m[k]:.4f}" for k in keys) if keys else "metrics: no ground truth"
 
 
-def cmd_reconstruct(args) -> None:
-    """The whole pipeline so far in one process: masks, hull, slices, skeleton, metrics into OUT."""
-    from avatar_steps import hull
+@dataclass
+class Reconstruction:
+    """Everything one in-process run of the pipeline makes (see :func:`run_pipeline`)."""
 
-    _check_resolution(args.resolution)
-    ds = io.Dataset(args.dataset)
-    timings = {}
-    t = time.perf_counter()
+    cameras: list
+    masks: list
+    hull: object                 # hull.Hull
+    hull_mesh: tuple             # (vertices, faces)
+    slices: list
+    extra: list
+    skeleton: object             # skeleton.Skeleton
+    aligned: object = None       # reference.Aligned
+    aligned_info: dict | None = None  # aligned.json's content
+    reference: object = None     # the decimated reference, or None
+    paper: np.ndarray | None = None     # the paper's mapping (vertices)
+    fit: object = None           # fit.FitResult
+    fit_vertices: np.ndarray | None = None
+    vertices: np.ndarray | None = None  # the avatar's shape
+    colors: np.ndarray | None = None
+    joints: dict | None = None          # the avatar's skeleton (of the fit, or the aligned reference)
+    glb: object = None           # export.SkinnedAvatar
+    timings: dict = field(default_factory=dict)
+
+
+def run_pipeline(ds: io.Dataset, args, avatar: bool = True) -> Reconstruction:
+    """The whole pipeline on one dataset in one process, files untouched (the CLI writes them).
+
+    Images are decoded once, the GL context and the body model are made once per process.
+    ``args`` carries the command line's options (resolution, views, backend, conservative,
+    margin, threshold, method, refine, smooth, shape, faces, iterations, freeform).
+    """
     from types import SimpleNamespace
 
+    from avatar_steps import body, color, divide, hull, mapping, reference, skeleton
+
+    timings = {}
+    t = time.perf_counter()
     views = [SimpleNamespace(id=v, width=w, height=h) for v, w, h in view_sizes(ds)]
-    all_masks = segment_views(ds, views, _segment_params(args))
+    images = []
+    all_masks = segment_views(ds, views, _segment_params(args), images)
     timings["segment"] = time.perf_counter() - t
     t = time.perf_counter()
     cams_all, _ = dataset_cameras(ds, all_masks)
@@ -860,23 +906,98 @@ def cmd_reconstruct(args) -> None:
     idx = io.select_views(len(cams_all), args.views)
     cams = [cams_all[i] for i in idx]
     masks = [all_masks[i] for i in idx]
+    images = [images[i] for i in idx]
     t = time.perf_counter()
     h = _carve(hull, cams, masks, args)
     timings["visual_hull"] = time.perf_counter() - t
-    out = Path(args.out)
-    _write_run(out, cams, masks, h, timings, args)
-    from avatar_steps import skeleton as skeleton_mod, slicing
-
+    t = time.perf_counter()
+    hmesh = hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
+    timings["hull_mesh"] = time.perf_counter() - t
     sl, extra, sk, times = pose_stage(h.occupancy, h.grid)
     timings.update(times)
-    io.write_json(out / "slices.json", {**slicing.slices_to_json(sl, extra), "elapsed_s": times["slice_moments"]})
-    sk = _skeleton_or_fail(sk, out)
-    io.write_json(out / "skeleton.json", {**skeleton_mod.skeleton_to_json(sk), "elapsed_s": times["fit_skeleton"]})
+    rec = Reconstruction(cams, masks, h, hmesh, sl, extra, sk, timings=timings)
+    if not avatar or isinstance(sk, Exception):
+        return rec
+    t = time.perf_counter()
+    shape, faces = _reference_args(args)
+    ref = reference.make_reference(shape, faces)
+    skj = skeleton.skeleton_to_json(sk)
+    al = reference.align(ref, skj["joints"], skj.get("height_m"))
+    rec.aligned, rec.reference = al, (ref if ref.map_faces is not None else None)
+    rec.aligned_info = aligned_info(ref, al)
+    timings["align_reference"] = time.perf_counter() - t
+    F, parts = al.faces, al.parts
+    if args.method == "paper" or args.refine:
+        t = time.perf_counter()
+        ref_views = reference.render_views(al.vertices, F, parts, cams)
+        timings["render_reference"] = time.perf_counter() - t
+        t = time.perf_counter()
+        sub = divide.subject_part_maps(cams, masks, hmesh[0], hmesh[1], divide.label_points(hmesh[0], al.vertices, parts))
+        timings["divide_parts"] = time.perf_counter() - t
+        t = time.perf_counter()
+        rigid = [body.PARTS.index(p) for p in body.RIGID_PARTS] if args.smooth else []
+        rec.paper = mapping.reshape_paper(al.vertices, F, cams, [v.part for v in ref_views], [v.depth for v in ref_views],
+                                          sub, len(body.PARTS), args.smooth, rigid, parts).vertices
+        if args.refine:
+            rec.paper = mapping.refine_silhouettes(rec.paper, F, cams, masks, args.refine, rigid_parts=rigid, parts=parts)
+        timings["displace"] = time.perf_counter() - t
+        rec.vertices, rec.joints = rec.paper, al.joints
+    if args.method == "fit":
+        t = time.perf_counter()
+        res, V, _, times, _ = fit_stage(cams, masks, rec.aligned_info, (h.occupancy, h.grid.origin, h.grid.voxel_size),
+                                        rec.reference, args.iterations, args.freeform)
+        timings["fit_body"] = time.perf_counter() - t
+        rec.fit, rec.fit_vertices, rec.vertices, rec.joints = res, V, V, res.joints
+    t = time.perf_counter()
+    rec.colors, _ = color.vertex_colors(rec.vertices, F, cams, images, masks)
+    timings["color"] = time.perf_counter() - t
+    t = time.perf_counter()
+    rec.glb = skinned_avatar(rec.vertices, F, rec.colors, rec.joints, rec.reference)
+    timings["export"] = time.perf_counter() - t
+    return rec
+
+
+def cmd_reconstruct(args) -> None:
+    """The whole pipeline in one process: masks, hull, slices, skeleton, aligned reference, the
+    avatar (paper's mapping or fit), its colour and glTF, and metrics, into OUT (CONVENTIONS.md)."""
+    from avatar_steps import export, reference
+    from avatar_steps import skeleton as skeleton_mod
+    from avatar_steps import slicing
+
+    _check_resolution(args.resolution)
+    ds = io.Dataset(args.dataset)
+    out = Path(args.out)
+    rec = run_pipeline(ds, args, avatar=not args.no_avatar)
+    cams, h, timings = rec.cameras, rec.hull, rec.timings
+    t = time.perf_counter()
+    _write_run(out, cams, rec.masks, h, timings, args, rec.hull_mesh)
+    io.write_json(out / "slices.json", {**slicing.slices_to_json(rec.slices, rec.extra),
+                                        "elapsed_s": timings["slice_moments"]})
+    sk = _skeleton_or_fail(rec.skeleton, out)
+    io.write_json(out / "skeleton.json", {**skeleton_mod.skeleton_to_json(sk), "elapsed_s": timings["fit_skeleton"]})
+    if rec.aligned is not None:
+        al = rec.aligned
+        attrs = {"part": al.parts.astype(np.int32)}
+        io.write_ply(out / "aligned.ply", al.vertices, al.faces, colors=reference.PART_COLORS[al.parts], vertex_attributes=attrs)
+        io.write_json(out / "aligned.json", rec.aligned_info)
+        grey = np.full((len(al.vertices), 3), 200, np.uint8)
+        if rec.paper is not None:
+            io.write_ply(out / "avatar_paper.ply", rec.paper, al.faces, colors=grey, vertex_attributes=attrs)
+        if rec.fit is not None:
+            io.write_ply(out / "avatar_fit.ply", rec.fit_vertices, al.faces, colors=grey, vertex_attributes=attrs)
+            io.write_json(out / "fit.json", {"method": "fit", "shape": rec.fit.shape, "joints": rec.fit.joints,
+                                             "rms_px": rec.fit.rms_px, "evaluations": rec.fit.evaluations})
+        io.write_ply(out / "avatar.ply", rec.vertices, al.faces, colors=rec.colors, vertex_attributes=attrs)
+        io.write_json(out / "avatar_shape.json", {"method": args.method, "joints": rec.joints})
+        export.write_glb(out / "avatar.glb", rec.glb)
+    timings["write"] = time.perf_counter() - t
     t = time.perf_counter()
     metrics = evaluate_run(ds, h.occupancy, h.grid.origin, h.grid.voxel_size)
     metrics.update(skeleton_metrics(ds, skeleton_mod.skeleton_to_json(sk)["joints"]))
+    if rec.aligned is not None:
+        metrics.update(avatar_metrics(out, ds))
     timings["evaluate"] = time.perf_counter() - t
-    metrics.update({"timings_s": timings, "views": len(cams), "resolution": args.resolution})
+    metrics.update({"timings_s": timings, "views": len(cams), "resolution": args.resolution, "method": args.method})
     io.write_json(out / "metrics.json", metrics)
     _info(f"{ds.name}: {len(cams)} views, {args.resolution}^3 -> {out}; " + _summary(metrics))
 
@@ -1066,6 +1187,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out")
     _add_hull_args(p)
     p.add_argument("--threshold", type=float, default=None)
+    p.add_argument("--method", choices=["paper", "fit"], default="fit",
+                   help="the avatar's shape: the body fitted to the silhouettes (default) or the paper's mapping")
+    p.add_argument("--refine", type=int, default=0, help="silhouette refinement iterations after the paper's mapping")
+    p.add_argument("--smooth", type=int, default=10, help="smoothing of the paper's merged displacement (0: plain mean)")
+    p.add_argument("--shape", default=None, help="the reference's phenotype: six comma-separated values in 0..1")
+    p.add_argument("--faces", type=int, default=None, help="decimate the reference to about this many triangles")
+    p.add_argument("--iterations", type=int, default=12, help="Levenberg-Marquardt iterations of the fit")
+    p.add_argument("--freeform", type=int, default=3, help="free-form refinement iterations of the fit (0: none)")
+    p.add_argument("--no-avatar", action="store_true", help="stop after the skeleton (hull, slices, skeleton, metrics)")
     p.set_defaults(func=cmd_reconstruct)
 
     p = sub.add_parser("aggregate", help="one table and the plots of many runs' metrics.json")

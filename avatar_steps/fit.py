@@ -111,48 +111,6 @@ def _projection_jacobian(cam: Camera, X: np.ndarray):
     return uv, J @ cam.R
 
 
-class _SubsetBody:
-    """The body model's vertices at a subset of its vertices, for many parameter rows at once.
-
-    body-models blends the phenotype's shape targets over the whole mesh on every call
-    (~0.1 s); here the targets are blended once per distinct phenotype and only at the
-    sampled vertices (the library's own identity state otherwise, checked in the tests).
-    """
-
-    def __init__(self, idx: np.ndarray):
-        from body_models.anny import _core as core  # pinned body-models==0.26.2
-
-        self.m = body_mod.model()
-        self.core = core
-        a = self.m._assets
-        self.idx = np.asarray(idx)
-        S = np.asarray(a.blendshapes).shape[0]
-        self.targets = np.ascontiguousarray(np.asarray(a.blendshapes)[:, self.idx, :].reshape(S, -1))
-        self.template = np.asarray(a.template_vertices)
-
-    def identity(self, shapes: np.ndarray) -> dict:
-        a = self.m._assets
-        coeff, rest_skeleton = self.core._prepare_identity_state(
-            xp=self.m._runtime.xp, template_bone_heads=a.template_bone_heads, template_bone_tails=a.template_bone_tails,
-            bone_heads_blendshapes=a.bone_heads_blendshapes, bone_tails_blendshapes=a.bone_tails_blendshapes,
-            bone_rolls_rotmat=a.bone_rolls_rotmat, phenotype_mask=a.phenotype_mask, anchors=a.anchors,
-            y_axis=a.y_axis, degenerate_rotation=a.degenerate_rotation,
-            extrapolate_phenotypes=self.m.extrapolate_phenotypes, shape=shapes)
-        coeff = np.asarray(coeff)
-        rest = np.repeat(self.template[None], len(shapes), axis=0)
-        rest[:, self.idx] += (coeff @ self.targets).reshape(len(shapes), -1, 3)
-        return {"rest_skeleton_transforms": np.asarray(rest_skeleton), "rest_vertices": rest}
-
-    def vertices(self, params: dict) -> np.ndarray:
-        """(B, n, 3) model-frame vertices at the subset; rows with equal shapes share one identity."""
-        shapes = np.asarray(params["shape"], float)
-        uniq, inv = np.unique(shapes, axis=0, return_inverse=True)
-        ident = self.identity(uniq)
-        ident = {k: v[inv.ravel()] for k, v in ident.items()}
-        p = {k: v for k, v in params.items() if k != "shape"}
-        return np.asarray(self.m.forward_vertices(**p, identity=ident, vertex_indices=self.idx))
-
-
 class _Problem:
     """Residuals and Jacobian of the silhouette fit for one set of views."""
 
@@ -165,7 +123,6 @@ class _Problem:
         names = list(self.m.joint_names)
         rows = {j: r for r, j in enumerate(self.m.pose_joint_indices["body_pose"])}
         self.pose_rows = [rows[names.index(b)] for b in FIT_BONES]
-        self.subset = _SubsetBody(idx)
         self.cams = cameras
         self.idx = idx
         self.shape0 = np.asarray(shape0, float).reshape(6)
@@ -197,7 +154,7 @@ class _Problem:
     def model_world(self, X: np.ndarray, full: bool = False) -> np.ndarray:
         """World vertices (B, N, 3) before the global similarity, for parameter rows X (B, P)."""
         p = self._params(X)
-        v = np.asarray(self.m.forward_vertices(**p)) if full else self.subset.vertices(p)
+        v = body_mod.forward(p, vertex_indices=None if full else self.idx)
         return v @ self.A.T + self.t0
 
     def similarity(self, g: np.ndarray):
@@ -293,8 +250,8 @@ def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0
     # The fitted full mesh and its joints, placed as the sampled vertices were.
     pp = prob._params(x[None])
     g = x[-7:]
-    verts = prob.place(np.asarray(m.forward_vertices(**pp))[0] @ prob.A.T + prob.t0, g)
-    T = np.asarray(m.forward_skeleton(**pp))[0]
+    verts = prob.place(body_mod.forward(pp)[0] @ prob.A.T + prob.t0, g)
+    T = body_mod.forward(pp, skeleton=True)[0]
     heads = prob.place(T[:, :3, 3] @ prob.A.T + prob.t0, g)
     Tw = np.tile(np.eye(4), (len(T), 1, 1))
     Tw[:, :3, 3] = heads

@@ -1,0 +1,85 @@
+"""The fit method: the body model fitted to the silhouettes, against the paper's mapping."""
+
+import numpy as np
+import pytest
+
+from avatar_steps import body, cli, evaluate, fit, hull, reference, skeleton, slicing
+from conftest import POSES
+
+
+def test_fast_identity_matches_the_library():
+    """body.forward blends the shape targets itself; the library's own forward gives the same body."""
+    m = body.model()
+    p = m.get_rest_pose(batch_dims=(3,))
+    p["shape"] = np.array([[0.5] * 6, [0.9, 0.45, 0.6, 0.5, 0.55, 0.5], [0.1, 0.9, 0.2, 0.8, 0.3, 0.7]])
+    p["body_pose"] = p["body_pose"] + np.random.default_rng(0).normal(0, 0.1, p["body_pose"].shape)
+    want = np.asarray(m.forward_vertices(**p))
+    assert np.abs(body.forward(p) - want).max() < 1e-6
+    idx = np.arange(0, want.shape[1], 7)
+    assert np.abs(body.forward(p, vertex_indices=idx) - want[:, idx]).max() < 1e-6
+    assert np.abs(body.forward(p, skeleton=True) - np.asarray(m.forward_skeleton(**p))).max() < 1e-6
+
+
+def _start(cams, masks, res=128):
+    h = hull.visual_hull(cams, masks, res)
+    sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
+    sk = skeleton.fit_skeleton(h.occupancy, h.grid, sl)
+    ref = reference.make_reference()
+    al = reference.align(ref, sk.joints, sk.height)
+    return h, al, cli.aligned_info(ref, al)
+
+
+def _mpjpe(joints, truth):
+    return float(np.mean(list(skeleton.joint_errors(joints, truth, skeleton.EVAL_JOINTS).values())))
+
+
+@pytest.fixture(scope="module")
+def wolf_truth(wolf):
+    from avatar_steps import io
+
+    return io.read_json(wolf / "gt" / "joints.json")["joints"]
+
+
+@pytest.mark.parametrize("views, bound_mm", [(8, 2.0), (4, 4.0)])
+def test_wolf_fit(views, bound_mm, wolf_views, wolf_mesh, wolf_truth):
+    """Issue bars: 8 views <= 6 mm and MPJPE <= 3 cm, 4 views <= 12 mm; measured 0.7 and 1.5 mm."""
+    cams, masks, _ = wolf_views
+    idx = list(range(0, 8, 8 // views))
+    cams, masks = [cams[i] for i in idx], [masks[i] for i in idx]
+    h, al, info = _start(cams, masks)
+    res, V, F, times, iou = cli.fit_stage(cams, masks, info, (h.occupancy, h.grid.origin, h.grid.voxel_size))
+    got = evaluate.surface_metrics(V, F, *wolf_mesh, n=50_000)
+    assert got["surface_mean_m"] <= bound_mm / 1000, got
+    assert _mpjpe(res.joints, wolf_truth) <= 0.01
+    assert iou >= 0.97
+    assert np.all((res.shape >= 0) & (res.shape <= 1))
+    # The free-form refinement keeps the body inside the hull (within a voxel and a half).
+    d, _, origin, vs = fit.hull_distance(h.occupancy, h.grid.origin, h.grid.voxel_size)
+    assert np.percentile(fit._trilinear(d, V, origin, vs), 99) <= 1.5 * vs
+
+
+def test_freeform_does_not_undo_a_good_fit(wolf_views):
+    """Moving the fitted outline by its disagreement with the masks raises the silhouette IoU."""
+    cams, masks, _ = wolf_views
+    h, al, info = _start(cams, masks)
+    res, V0, F, _, iou0 = cli.fit_stage(cams, masks, info, None, None, freeform=0)
+    V = fit.refine_surface(V0, F, cams, masks, (h.occupancy, h.grid.origin, h.grid.voxel_size))
+    iou = np.mean([reference.silhouette_iou(a, m) for a, m in zip(reference.silhouettes(V, F, cams), masks)])
+    assert iou > iou0 + 0.005
+    assert np.abs(V - V0).max() < 0.03  # offsets of a few millimetres, no fold-over jumps
+
+
+@pytest.mark.parametrize("name", POSES)
+def test_fit_beats_the_paper_on_poses(name, pose_fits):
+    """Issue bar: at least 30% lower mean surface error than the paper's mapping on every pose."""
+    from test_mapping import _avatar
+
+    ds, h, sk = pose_fits[name]
+    ref = reference.make_reference()
+    al = reference.align(ref, sk.joints, sk.height)
+    paper = _avatar(ds.cameras, ds.masks, 128, al)
+    _, V, F, _, _ = cli.fit_stage(ds.cameras, ds.masks, cli.aligned_info(ref, al),
+                                  (h.occupancy, h.grid.origin, h.grid.voxel_size))
+    e_paper = evaluate.surface_metrics(paper.vertices, al.faces, ds.body.vertices, ds.body.faces, n=30_000)
+    e_fit = evaluate.surface_metrics(V, F, ds.body.vertices, ds.body.faces, n=30_000)
+    assert e_fit["surface_mean_m"] <= 0.7 * e_paper["surface_mean_m"], (e_fit, e_paper)
