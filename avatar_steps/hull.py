@@ -8,8 +8,11 @@ when the count equals the number of views. Two backends give the same voxels:
 ``cpu`` (OpenCV ``warpPerspective``) and ``gl`` (moderngl: the plane drawn once
 per view with additive blending as the stencil count). A ``conservative`` mode
 tests each voxel's whole projected footprint (through summed-area tables), so
-that the hull provably contains the subject. The paper's 3D hole filling closes
-cavities afterwards.
+that the hull provably contains the subject. ``octree`` (the default of
+``visual_hull``) carves the same voxels coarse to fine: cubic cells are classified
+from each silhouette's summed-area table as empty, full or split, down to the
+voxels, where the sweep's own test decides; its cost grows with the hull's surface.
+The paper's 3D hole filling closes cavities afterwards.
 
 Frames: world metres, +Y up. ``occupancy[i, j, k]`` is the voxel spanning
 ``origin + [i, j, k] * voxel_size`` to ``+ voxel_size``.
@@ -231,15 +234,27 @@ def carve_conservative(cameras: list[Camera], masks: list[np.ndarray], grid: Gri
                 umax = np.maximum(prev[1], cur[1])
                 vmin = np.minimum(prev[2], cur[2])
                 vmax = np.maximum(prev[3], cur[3])
-                # Pixel p covers [p - 0.5, p + 0.5): touched pixels floor(x + 0.5).
-                c0 = np.clip(np.floor(umin + 0.5), 0, W).astype(np.int64)
-                c1 = np.clip(np.floor(umax + 0.5) + 1, 0, W).astype(np.int64)
-                r0 = np.clip(np.floor(vmin + 0.5), 0, Hh).astype(np.int64)
-                r1 = np.clip(np.floor(vmax + 0.5) + 1, 0, Hh).astype(np.int64)
-                hits = S[r1, c1] - S[r0, c1] - S[r1, c0] + S[r0, c0]
-                count[:, j - 1, :] += (hits > 0).astype(np.uint8)
+                count[:, j - 1, :] += _footprint_hits(S, umin, umax, vmin, vmax, W, Hh).astype(np.uint8)
             prev = cur
     return count
+
+
+def _footprint_hits(S, umin, umax, vmin, vmax, W, H) -> np.ndarray:
+    """Whether the pixel rectangle touched by ``[umin, umax] x [vmin, vmax]`` holds foreground.
+
+    Pixel p covers [p - 0.5, p + 0.5): touched pixels are floor(x + 0.5), clipped to the
+    image. A corner on the camera's centre plane (0 / 0, NaN) leaves the footprint
+    unbounded: the whole image. ``S`` is the silhouette's summed-area table (``_sat``).
+    """
+    with np.errstate(invalid="ignore"):
+        bad = np.isnan(umin + umax + vmin + vmax)
+    if bad.any():
+        umin, umax, vmin, vmax = (np.where(bad, x, a) for x, a in ((-np.inf, umin), (np.inf, umax), (-np.inf, vmin), (np.inf, vmax)))
+    c0 = np.clip(np.floor(umin + 0.5), 0, W).astype(np.int64)
+    c1 = np.clip(np.floor(umax + 0.5) + 1, 0, W).astype(np.int64)
+    r0 = np.clip(np.floor(vmin + 0.5), 0, H).astype(np.int64)
+    r1 = np.clip(np.floor(vmax + 0.5) + 1, 0, H).astype(np.int64)
+    return (S[r1, c1] - S[r0, c1] - S[r1, c0] + S[r0, c0]) > 0
 
 
 def _cell_range(u, v):
@@ -251,6 +266,266 @@ def _cell_range(u, v):
         return np.maximum(np.maximum(a[:-1, :-1], a[1:, :-1]), np.maximum(a[:-1, 1:], a[1:, 1:]))
 
     return mn(u), mx(u), mn(v), mx(v)
+
+
+# ---------------------------------------------------------------- coarse to fine
+def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, conservative: bool = False) -> np.ndarray:
+    """The visual hull coarse to fine: an octree carve, occupancy (bool [nx, ny, nz]).
+
+    Cubic cells of ``s`` voxels (``s`` a power of two, from a root size down to 1)
+    are classified view by view (views in ``_sweep_order``): *empty* when in that
+    view no voxel of the cell can be foreground (the cell is dropped at once, no
+    later view looks at it), *full* when every voxel of it is foreground (that view
+    is not tested again for the cell's descendants), otherwise *undecided*. A cell
+    full in every view is in; the undecided ones split into their 8 children. At
+    voxel size the test is the sweep's own, so the result is the same hull:
+
+    - ``conservative=False``: the voxel centre's nearest pixel (pixel centres at
+      integers), as ``carve_cpu`` samples it: equal to ``carve_cpu(...) >= len(cameras)``
+      up to exact half-pixel rounding ties (the two round ``x.5`` computed a few
+      ulps apart);
+    - ``conservative=True``: the bounding rectangle of the 8 projected corners
+      against the summed-area table, with the very float expressions of
+      ``carve_conservative``: identical to ``carve_conservative(...) >= len(cameras)``.
+
+    Classification: the summed-area table of the silhouette over a rectangle that
+    contains the cell's projection. The cell centre is projected once; every point
+    of the cell lies within ``R = sigma * d * sqrt(1 + n_max^2) / (z - e)`` pixels of
+    that projection ``c`` (``d`` the cell's half-diagonal, or in centre mode the
+    distance to its farthest voxel centre; ``z - e`` the least depth over the cell,
+    exact for a cube; ``sigma`` the largest singular value of ``K[:2, :2]``;
+    ``n_max`` the largest normalised image coordinate over the grid's box, a convex
+    function so reached at a corner). Every pixel that a voxel of the cell samples
+    (its nearest pixel, ties either way) or that its footprint touches lies in
+    ``[floor(c - R + 0.5), floor(c + R + 0.5)]`` along each image axis: no
+    foreground there means *empty*; all foreground and inside the silhouette's
+    bounding box (the table has a ring of background around that box) means
+    *full*. Both are conservative, so the result is that of testing every voxel.
+    A view whose camera the grid's box reaches behind (or within 1 mm of its
+    centre plane) classifies no cell; its voxels are all tested exactly. Cost
+    grows with the cells near the hull's surface, about N^2, not with the volume.
+
+    Grids of any shape: the root cells cover the next multiple of the root size;
+    cells outside the grid are dropped and the result is clipped. ``count`` (the
+    stencil of the sweeps) is not produced.
+    """
+    cameras, masks = _undistorted(cameras, masks)
+    shape = np.array(grid.shape, np.int64)
+    if not cameras or np.any(shape <= 0) or any(not np.any(m) for m in masks):
+        return np.zeros(tuple(int(s) for s in shape), bool)
+    order = _sweep_order(cameras)
+    cameras = [cameras[v] for v in order]
+    masks = [masks[v] for v in order]
+    n_views = len(cameras)
+    vs = float(grid.voxel_size)
+    origin = np.asarray(grid.origin, np.float64)
+
+    root = 1
+    while np.prod(-(-shape // root)) > _OCTREE_TOP_CELLS:
+        root *= 2
+    padded = -(-shape // root) * root
+    clipped = bool(np.any(padded != shape))
+    occ = np.zeros(int(np.prod(padded)), bool)  # flat, [x, y, z] order of the padded grid
+    flat_strides = np.array([padded[1] * padded[2], padded[2], 1], np.float64)
+
+    P = np.stack([c.P for c in cameras])
+    radius, rz1 = _radius_constants(cameras, origin, padded * vs)
+    tables = _SilhouetteTables(masks)
+    if conservative:
+        footprint = _FootprintTest(cameras, masks, grid, padded)
+
+    # The root cells as homogeneous float indices (i, j, k, 1): children are 2 * X + offset.
+    X = np.ones((4, int(np.prod(padded // root))))
+    X[:3] = np.indices(tuple(int(p) for p in padded // root)).reshape(3, -1)
+    need = np.ones((n_views, X.shape[1]), bool)  # need[v, c]: view v not yet known full for cell c
+    s = root
+    while True:
+        Ms = np.diag([s * vs, s * vs, s * vs, 1.0])
+        Ms[:3, 3] = origin + 0.5 * s * vs
+        A = P @ Ms  # (V, 3, 4): cell index -> homogeneous pixel of the cell centre
+        ext = (0.5 * s if conservative else 0.5 * (s - 1)) * vs  # half-extent of what a cell samples
+        alive = np.ones(X.shape[1], bool)
+        for v in range(n_views):
+            if s > 1 and not np.isfinite(radius[v]):
+                continue
+            idx = np.flatnonzero(need[v] & alive) if v else np.flatnonzero(need[v])
+            if idx.size == 0:
+                continue
+            if s == 1 and conservative:
+                hit = footprint.hits(v, np.take(X[:3], idx, axis=1).astype(np.intp))
+                alive[idx[~hit]] = False
+                continue
+            # (np.take keeps the gathered columns C-ordered: the matmul then runs in BLAS)
+            h = A[v] @ (X if idx.size == X.shape[1] else np.take(X, idx, axis=1))
+            if s == 1:
+                alive[idx[~tables.sample(v, h)]] = False
+                continue
+            empty, full = tables.classify(v, h, radius[v] * np.sqrt(3.0) * ext, rz1[v] * ext)
+            alive[idx[empty]] = False
+            need[v, idx[full]] = False
+        if s == 1:
+            occ[(flat_strides @ np.compress(alive, X[:3], axis=1)).astype(np.intp)] = True
+            break
+        undecided = need.any(axis=0)
+        full = alive & ~undecided
+        if full.any():
+            base = (flat_strides @ np.compress(full, X[:3], axis=1)).astype(np.intp) * s
+            a = np.arange(s)
+            block = ((a[:, None, None] * padded[1] + a[None, :, None]) * padded[2] + a[None, None, :]).ravel()
+            occ[(base[:, None] + block[None, :]).ravel()] = True
+        split = alive & undecided
+        X = (2.0 * np.compress(split, X, axis=1)[:, :, None] + _CHILDREN[:, None, :]).reshape(4, -1)
+        need = np.repeat(np.compress(split, need, axis=1), 8, axis=1)
+        s //= 2
+        if clipped:
+            inside = np.all(X[:3] * s < shape[:, None], axis=0)
+            if not inside.all():
+                X, need = np.compress(inside, X, axis=1), np.compress(inside, need, axis=1)
+    occ = occ.reshape(tuple(int(p) for p in padded))
+    if clipped:
+        return np.ascontiguousarray(occ[: shape[0], : shape[1], : shape[2]])
+    return occ
+
+
+# Root cell size of the octree: the smallest power of two that leaves at most this many
+# root cells (fewer, larger ones cost levels; more cost tests the root would have saved).
+_OCTREE_TOP_CELLS = 4096
+# Children of a cell in homogeneous index form: 2 * (i, j, k, 1) + (di, dj, dk, -1).
+_CHILDREN = np.vstack([np.indices((2, 2, 2)).reshape(3, 8), -np.ones((1, 8))])
+
+
+def _radius_constants(cameras, origin, size):
+    """Per view ``sigma * sqrt(1 + n_max^2)`` over the box ``origin + [0, size]`` (inf where
+    the box comes within 1 mm of the camera's centre plane), and ``|R[2]|_1``."""
+    corners = origin + np.stack(np.meshgrid(*[[0.0, x] for x in size], indexing="ij"), -1).reshape(-1, 3)
+    R = np.stack([c.R for c in cameras])
+    xc = np.einsum("vij,nj->vni", R, corners) + np.stack([c.t for c in cameras])[:, None]
+    z = xc[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n2 = np.max(np.sum((xc[..., :2] / z[..., None]) ** 2, axis=2), axis=1)
+    K2 = np.stack([c.K[:2, :2] for c in cameras])
+    a = np.sum(K2 ** 2, axis=(1, 2))
+    det = np.abs(K2[:, 0, 0] * K2[:, 1, 1] - K2[:, 0, 1] * K2[:, 1, 0])
+    sigma = np.sqrt(0.5 * (a + np.sqrt(np.maximum(a * a - 4 * det * det, 0.0))))  # largest singular value
+    radius = sigma * np.sqrt(1.0 + n2) * (1.0 + 1e-9)
+    radius[~np.all(z > 1e-3, axis=1)] = np.inf
+    return radius, np.abs(R[:, 2]).sum(axis=1)
+
+
+class _SilhouetteTables:
+    """All views' silhouettes cropped to their bounding boxes with a ring of background,
+    stacked in one image: its summed-area table (windows) and itself (voxel samples).
+
+    Outside its bounding box a silhouette has no foreground, so a window clipped to the
+    ringed box has the same foreground count, and one reaching past the box holds a ring
+    pixel, hence is never all foreground. Offsets map image pixels into the stack.
+    """
+
+    def __init__(self, masks):
+        import cv2
+
+        m8s = []
+        for m in masks:
+            m = np.ascontiguousarray(m)
+            m8s.append(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
+        rects = [cv2.boundingRect(m) for m in m8s]
+        width = max(r[2] for r in rects) + 2
+        rows = np.cumsum([0] + [r[3] + 2 for r in rects])
+        stack = np.zeros((int(rows[-1]), width), np.uint8)
+        for m, (bx, by, bw, bh), r0 in zip(m8s, rects, rows):
+            stack[r0 + 1:r0 + 1 + bh, 1:1 + bw] = m[by:by + bh, bx:bx + bw]
+        saved = cv2.getNumThreads()
+        cv2.setNumThreads(1)  # small images: OpenCV's worker threads cost more than they give
+        try:
+            self.sat = cv2.integral(stack, sdepth=cv2.CV_32S).ravel()
+        finally:
+            cv2.setNumThreads(saved)
+        self.sat_stride = width + 1
+        self.stack = stack.ravel()
+        self.stride = width
+        bx, by, bw, bh = (np.array(x, np.float64) for x in zip(*rects))
+        r0 = rows[:-1].astype(np.float64)
+        e = 1e-6  # float slack of the projections
+        # Window rows x0, x1, y0, y1 (x1, y1 exclusive) in the stack from c -+ R.
+        self.w_off = np.stack([0.5 - e - bx + 1, 1.5 + e - bx + 1, 0.5 - e - by + 1 + r0, 1.5 + e - by + 1 + r0], 1)[..., None]
+        self.w_lo = np.stack([0 * bx, 0 * bx + 1, r0, r0 + 1], 1)[..., None]
+        self.w_hi = np.stack([bw + 1, bw + 2, r0 + bh + 1, r0 + bh + 2], 1)[..., None]
+        # Voxel samples: the nearest pixel, clipped to the ring, into the stack.
+        self.s_lo = np.stack([bx - 1, by - 1], 1)[..., None]
+        self.s_hi = np.stack([bx + bw, by + bh], 1)[..., None]
+        self.s_off = np.stack([0.5 - bx + 1, 0.5 - by + 1 + r0], 1)[..., None]
+
+    def sample(self, v, h):
+        """Whether each voxel centre (homogeneous pixels ``h`` (3, m) in view v) hits foreground."""
+        with np.errstate(divide="ignore", invalid="ignore"):  # a centre on the camera's plane: off the image
+            c = h[:2] / h[2]
+            np.clip(c, self.s_lo[v], self.s_hi[v], out=c)
+            c += self.s_off[v]
+            pix = c.astype(np.intp)
+        return self.stack.take(pix[1] * self.stride + pix[0], mode="clip") != 0
+
+    def _windows(self, q, lo, hi):
+        """Foreground count and area of the windows ``q`` (4, m): float bounds x0, x1, y0, y1."""
+        np.clip(q, lo, hi, out=q)
+        qi = q.astype(np.intp)
+        t = self.sat.take((qi[2:] * self.sat_stride)[:, None, :] + qi[None, :2], mode="clip")
+        fg = t[1, 1] - t[0, 1] - t[1, 0] + t[0, 0]
+        return fg, (qi[1] - qi[0]) * (qi[3] - qi[2])
+
+    def classify(self, v, h, rad, dz):
+        """(empty, full) of cells whose centres project to ``h`` (3, m) in view v, with
+        radius ``rad / (depth - dz)`` (pixels)."""
+        c = h[:2] / h[2]
+        r = h[2]
+        r -= dz
+        np.divide(rad, r, out=r)
+        q = np.empty((4, r.size))
+        np.subtract(c, r, out=q[0::2])
+        np.add(c, r, out=q[1::2])
+        q += self.w_off[v]
+        fg, area = self._windows(q, self.w_lo[v], self.w_hi[v])
+        return fg == 0, fg == area
+
+
+class _FootprintTest:
+    """The voxel test of ``carve_conservative`` for a list of voxels, float for float.
+
+    Corner ``(i, j, k)`` projects as ``base[i, k] + P[:, 1] * y[j]`` with
+    ``base = P[:, 0] * x + P[:, 2] * z + P[:, 3]`` exactly as the sweep forms it, so
+    each voxel's footprint rectangle, hence its hit, is the same bit for bit.
+    """
+
+    def __init__(self, cameras, masks, grid, padded):
+        vs = grid.voxel_size
+        xs = grid.origin[0] + np.arange(padded[0] + 1) * vs
+        zs = grid.origin[2] + np.arange(padded[2] + 1) * vs
+        ys = grid.origin[1] + np.arange(padded[1] + 1) * vs
+        X, Z = np.meshgrid(xs, zs, indexing="ij")
+        self.nz1 = padded[2] + 1
+        self.cams = cameras
+        self.sats = [_sat(m).astype(np.int64) for m in masks]
+        self.X, self.Z, self.ys = X, Z, ys
+        self.base = [None] * len(cameras)
+        self.yterm = [None] * len(cameras)
+
+    def hits(self, v: int, ijk: np.ndarray) -> np.ndarray:
+        if self.base[v] is None:
+            P = self.cams[v].P
+            base = P[:, 0, None, None] * self.X + P[:, 2, None, None] * self.Z + P[:, 3, None, None]
+            self.base[v] = base.reshape(3, -1)
+            self.yterm[v] = P[:, 1, None] * self.ys[None, :]
+        i, j, k = ijk
+        f = i * self.nz1 + k
+        f4 = f[None, :] + np.array([0, self.nz1, 1, self.nz1 + 1])[:, None]  # (4, m): corners in x and z
+        b = self.base[v][:, f4]                                                 # (3, 4, m)
+        y = self.yterm[v][:, j[None, :] + np.array([[0], [1]])]                 # (3, 2, m)
+        h = (b[:, :, None, :] + y[:, None, :, :]).reshape(3, 8, -1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = h[0] / h[2]
+            w = h[1] / h[2]
+        cam = self.cams[v]
+        W, Hh = cam.width, cam.height
+        return _footprint_hits(self.sats[v], u.min(0), u.max(0), w.min(0), w.max(0), W, Hh)
 
 
 # ---------------------------------------------------------------- GPU backend
@@ -362,24 +637,146 @@ def carve_gl(cameras: list[Camera], masks: list[np.ndarray], grid: Grid) -> np.n
 
 # ---------------------------------------------------------------- the stage
 def fill_holes(occupancy: np.ndarray) -> np.ndarray:
-    """The paper's 3D hole filling: cavities not connected to the outside become inside."""
+    """The paper's 3D hole filling: cavities not connected to the outside become inside.
+
+    Empty components (6-connected, as ``binary_fill_holes``) that touch the box's border
+    are outside; the others are filled. Two steps keep this cheap at 512^3 without
+    changing the result:
+
+    - only the bounding box of the occupancy plus a one-voxel border is examined: every
+      empty voxel beyond it sees the grid's border along a straight empty line, and the
+      (empty, connected) ring joins them all, so a component of the crop touches the
+      crop's border exactly when its component in the whole grid touches the grid's;
+    - large crops are labelled by blocks of 4^3 voxels (``_cavities_by_blocks``), which
+      gives the same components as labelling every voxel.
+    """
+    out = np.array(occupancy, dtype=bool, copy=True)
+    _fill_holes_inplace(out)
+    return out
+
+
+def _fill_holes_inplace(occ: np.ndarray) -> None:
     from scipy.ndimage import label
 
-    # One labelling of the empty space (6-connected, as binary_fill_holes) instead of its
-    # iterated dilation: empty components that touch the box's border are outside.
-    lab, _ = label(~occupancy)
-    border = np.concatenate([lab[[0, -1]].ravel(), lab[:, [0, -1]].ravel(), lab[:, :, [0, -1]].ravel()])
-    outside = np.zeros(lab.max() + 1, bool)
-    outside[border] = True
-    outside[0] = False
-    return ~outside[lab]
+    if occ.ndim != 3 or not occ.any():
+        return
+    # Bounding box of the occupancy, grown by one voxel.
+    xs = np.flatnonzero(occ.reshape(occ.shape[0], -1).any(axis=1))
+    yz = occ.any(axis=0)
+    ys, zs = np.flatnonzero(yz.any(axis=1)), np.flatnonzero(yz.any(axis=0))
+    crop = tuple(slice(max(int(a[0]) - 1, 0), int(a[-1]) + 2) for a in (xs, ys, zs))
+    size = np.array([s.stop - s.start for s in crop])
+    if np.prod(size) <= _FILL_DIRECT:
+        lab, n = label(~occ[crop])
+        if n == 0:
+            return
+        border = np.concatenate([lab[[0, -1]].ravel(), lab[:, [0, -1]].ravel(), lab[:, :, [0, -1]].ravel()])
+        outside = np.zeros(n + 1, bool)
+        outside[border] = True
+        outside[0] = True  # occupied
+        if not outside.all():
+            occ[crop] |= ~outside[lab]
+        return
+    # Padded with empty voxels to whole blocks: that only adds voxels next to the border.
+    padded = np.zeros(tuple(-(-size // 4) * 4), bool)
+    padded[: size[0], : size[1], : size[2]] = occ[crop]
+    cavity = _cavities_by_blocks(padded)
+    if cavity is not None:
+        occ[crop] |= cavity[: size[0], : size[1], : size[2]]
+
+
+_FILL_DIRECT = 1 << 21  # crops up to this many voxels are labelled directly
+
+
+def _cavities_by_blocks(occ: np.ndarray, b: int = 4):
+    """Empty voxels of ``occ`` not connected to its border (6-connected), or None if none.
+
+    ``occ``'s shape is a multiple of ``b`` = 4. Empty blocks of ``b``^3 voxels are
+    labelled on the block grid; the empty voxels of mixed blocks (some voxels
+    occupied) are labelled within their block. Each of those components is a node of
+    a graph, joined to another where the two meet across a shared block face (a full
+    block holds no empty voxel), and node 0, the outside, is joined to every component
+    on the border. The graph's components are those of the empty voxels.
+    """
+    from scipy.ndimage import generate_binary_structure, label
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nb = np.array(occ.shape) // b
+    assert b == 4 and np.all(nb * b == occ.shape)
+    p = np.ascontiguousarray(occ)
+    words = p.view(np.uint32).reshape(nb[0], b, nb[1], b, nb[2])  # b = 4 voxels along z per word
+    any_b = np.bitwise_or.reduce(np.bitwise_or.reduce(words, axis=3), axis=1) != 0
+    all_b = np.bitwise_and.reduce(np.bitwise_and.reduce(words, axis=3), axis=1) == 0x01010101
+    lab_e, n_e = label(~any_b)                     # empty blocks, on the block grid
+    mi = np.flatnonzero(any_b & ~all_b)            # mixed blocks
+    m = len(mi)
+    bi, bj, bk = np.unravel_index(mi, tuple(nb))
+    st = np.zeros((3, 3, 3, 3), bool)
+    st[1] = generate_binary_structure(3, 1)        # connected within a block only
+    loc, n_l = label(~p.reshape(nb[0], b, nb[1], b, nb[2], b)[bi, :, bj, :, bk, :], structure=st)  # (m, b, b, b)
+    # Nodes: 0 outside, 1..n_l the pieces of mixed blocks, n_l + 1.. the empty-block components.
+    lab_e_flat = lab_e.ravel()
+    bid = np.full(int(np.prod(nb)), -1, np.int64)
+    bid[mi] = np.arange(m)
+    strides = np.array([nb[1] * nb[2], nb[2], 1])
+    coords = (bi, bj, bk)
+    src, dst = [], []
+
+    def join(a, c):
+        keep = (a > 0) & (c >= 0)
+        # Faces mostly repeat one pair: keep only where a pair changes along the face.
+        a, c = np.where(keep, a, 0), np.where(keep, c, -1)
+        change = np.ones(a.shape, bool)
+        change[:, 1:] = (a[:, 1:] != a[:, :-1]) | (c[:, 1:] != c[:, :-1])
+        sel = keep & change
+        src.append(a[sel])
+        dst.append(c[sel])
+
+    for d in range(3):
+        first = loc.take(0, axis=1 + d).reshape(m, b * b)
+        last = loc.take(b - 1, axis=1 + d).reshape(m, b * b)
+        c = coords[d]
+        for face, step, ok in ((last, 1, c + 1 < nb[d]), (first, -1, c > 0)):
+            k = np.flatnonzero(ok)
+            nbr = mi[k] + step * strides[d]
+            if step == 1:  # mixed next to mixed: each pair once, from the lower block
+                other = bid[nbr]
+                mm = other >= 0
+                partner = first[other[mm]]
+                join(face[k[mm]], np.where(partner > 0, partner, -1))
+            e = lab_e_flat[nbr]
+            me = e > 0
+            join(face[k[me]], np.broadcast_to((n_l + e[me])[:, None], (int(me.sum()), b * b)))
+            edge = np.flatnonzero(~ok)  # a face on the border: the outside
+            join(face[edge], np.zeros((len(edge), b * b), np.int64))
+    # Empty blocks on the border are outside.
+    faces = np.concatenate([lab_e[[0, -1]].ravel(), lab_e[:, [0, -1]].ravel(), lab_e[:, :, [0, -1]].ravel()])
+    faces = np.unique(faces[faces > 0])
+    src.append(n_l + faces)
+    dst.append(np.zeros(len(faces), np.int64))
+    a = np.concatenate(src).astype(np.int64)
+    c = np.concatenate(dst).astype(np.int64)
+    n = n_l + n_e + 1
+    _, comp = connected_components(coo_matrix((np.ones(len(a), np.int8), (a, c)), shape=(n, n)), directed=False)
+    cavity = comp != comp[0]
+    if not cavity.any():
+        return None
+    out = np.zeros(p.shape, bool)
+    o6 = out.reshape(nb[0], b, nb[1], b, nb[2], b)
+    o6[bi, :, bj, :, bk, :] = cavity[loc]
+    ce = np.flatnonzero((lab_e_flat > 0) & cavity[n_l + lab_e_flat])
+    if len(ce):
+        ei, ej, ek = np.unravel_index(ce, tuple(nb))
+        o6[ei, :, ej, :, ek, :] = True
+    return out
 
 
 def visual_hull(
     cameras: list[Camera],
     masks: list[np.ndarray],
     resolution: int = 128,
-    backend: str = "cpu",
+    backend: str = "octree",
     conservative: bool = False,
     grid: Grid | None = None,
     fill: bool = True,
@@ -391,8 +788,11 @@ def visual_hull(
     ----------
     cameras, masks : the views; each mask (H, W) bool of its camera's size.
     resolution : voxels along the longest side of the silhouettes' box (32..512).
-    backend : ``cpu`` (OpenCV plane sweep) or ``gl`` (moderngl plane sweep).
-    conservative : test each voxel's whole footprint instead of its centre.
+    backend : ``octree`` (coarse to fine, the default: the same voxels as ``cpu``), ``cpu``
+        (the paper's plane sweep with OpenCV) or ``gl`` (the plane sweep in moderngl). The
+        octree gives no ``count`` (the sweeps' stencil of views per voxel): ``Hull.count`` is None.
+    conservative : test each voxel's whole footprint instead of its centre (``octree``: the
+        same voxels as ``carve_conservative``, which the sweep backends use).
     grid : a given box instead of the silhouettes' box.
     fill : apply 3D hole filling.
     margin_px : grow every silhouette by this many pixels before carving, to tolerate a rough
@@ -424,17 +824,21 @@ def visual_hull(
                 raise ValueError(f"view {c.id}: the subject seen by the other views is not in front of this camera, "
                                  "where its silhouette is (a wrong rotation or translation?)")
         grid = make_grid(lo, hi, resolution)
-    if conservative:
-        count = carve_conservative(cameras, masks, grid)
-    elif backend == "cpu":
-        count = carve_cpu(cameras, masks, grid)
-    elif backend == "gl":
-        count = carve_gl(cameras, masks, grid)
+    count = None
+    if backend == "octree":
+        occ = carve_octree(cameras, masks, grid, conservative=conservative)
+    elif backend not in ("cpu", "gl"):
+        raise ValueError(f"unknown hull backend {backend!r} (octree, cpu or gl)")
     else:
-        raise ValueError(f"unknown hull backend {backend!r} (cpu or gl)")
-    occ = count >= len(cameras)
+        if conservative:
+            count = carve_conservative(cameras, masks, grid)
+        elif backend == "cpu":
+            count = carve_cpu(cameras, masks, grid)
+        else:
+            count = carve_gl(cameras, masks, grid)
+        occ = count >= len(cameras)
     if fill:
-        occ = fill_holes(occ)
+        _fill_holes_inplace(occ)  # occ is this call's own array
     return Hull(occ, grid, count)
 
 

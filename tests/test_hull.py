@@ -96,3 +96,187 @@ def test_hull_mesh_is_in_world_frame(wolf_views, wolf_mesh):
     lo, hi = wolf_mesh[0].min(0), wolf_mesh[0].max(0)
     assert np.all(np.abs(v.min(0) - lo) < 2 * h.grid.voxel_size + 0.02)
     assert np.all(np.abs(v.max(0) - hi) < 2 * h.grid.voxel_size + 0.02)
+
+
+# ---------------------------------------------------------------- the octree (coarse to fine)
+def _cube_grid(n, shape=None):
+    """The benchmark's cubic 2 m box at n voxels a side (or another shape of the same voxels)."""
+    return hull.Grid(np.array([-1.0, -0.1, -1.0]), 2.0 / n, tuple(shape or (n, n, n)))
+
+
+def _tight_grid(cams, masks, resolution):
+    return hull.make_grid(*hull.silhouette_box(cams, masks), resolution)
+
+
+def _dense_centre_samples(cams, masks, grid):
+    """Every voxel centre projected into every view (nearest pixel, floor(x + 0.5)), per voxel."""
+    vs = grid.voxel_size
+    M = np.diag([vs, vs, vs, 1.0])
+    M[:3, 3] = np.asarray(grid.origin) + 0.5 * vs
+    ijk = np.indices(grid.shape).reshape(3, -1)
+    X = np.vstack([ijk, np.ones(ijk.shape[1])])
+    inside = np.ones(X.shape[1], bool)
+    uvs = []
+    for c, m in zip(cams, masks):
+        h = (c.P @ M) @ X
+        uv = h[:2] / h[2]
+        uvs.append(uv)
+        p = np.floor(uv + 0.5).astype(np.int64)
+        ok = (p[0] >= 0) & (p[1] >= 0) & (p[0] < c.width) & (p[1] < c.height)
+        hit = np.zeros(X.shape[1], bool)
+        hit[ok] = m[p[1, ok], p[0, ok]]
+        inside &= hit
+    return inside.reshape(grid.shape), np.stack(uvs).reshape(len(cams), 2, *grid.shape)
+
+
+@pytest.mark.parametrize("grid_kind", ["tight64", "tight100", "cube64", "cube_odd"])
+def test_octree_conservative_is_identical_to_the_footprint_sweep(wolf_views, grid_kind):
+    """Voxel for voxel, on power-of-two and other grid shapes."""
+    cams, masks, _ = wolf_views
+    grid = {"tight64": lambda: _tight_grid(cams, masks, 64),      # (49, 66, 21)
+            "tight100": lambda: _tight_grid(cams, masks, 100),    # (75, 102, 31)
+            "cube64": lambda: _cube_grid(64),
+            "cube_odd": lambda: _cube_grid(96, (77, 90, 65))}[grid_kind]()
+    ref = hull.carve_conservative(cams, masks, grid) >= len(cams)
+    got = hull.carve_octree(cams, masks, grid, conservative=True)
+    assert got.shape == grid.shape and got.dtype == bool
+    assert ref.sum() > 1000
+    assert np.array_equal(got, ref), int((got != ref).sum())
+
+
+@pytest.mark.parametrize("views", [1, 2, 3, 5])
+def test_octree_conservative_identical_with_fewer_views(wolf_views, views):
+    cams, masks = _subset(*wolf_views[:2], views)
+    grid = _tight_grid(*wolf_views[:2], 64)
+    ref = hull.carve_conservative(cams, masks, grid) >= len(cams)
+    assert np.array_equal(hull.carve_octree(cams, masks, grid, conservative=True), ref)
+    ref_c = hull.carve_cpu(cams, masks, grid) >= len(cams)
+    assert np.array_equal(hull.carve_octree(cams, masks, grid), ref_c)
+
+
+def test_octree_equals_testing_every_voxel(wolf_views):
+    """The coarse classification never decides wrongly: the octree gives exactly what its voxel
+    test gives on every voxel of the grid (a non-power-of-two box)."""
+    cams, masks, _ = wolf_views
+    grid = _cube_grid(160, (123, 150, 97))
+    dense, _ = _dense_centre_samples(cams, masks, grid)
+    got = hull.carve_octree(cams, masks, grid)
+    assert dense.sum() > 10000
+    assert np.array_equal(got, dense), int((got != dense).sum())
+
+
+@pytest.mark.parametrize("resolution", [128, 256])
+def test_octree_agrees_with_the_plane_sweep(wolf_views, resolution):
+    """Centre mode against ``carve_cpu``: equal but for exact half-pixel ties, which the two
+    round from floats a few ulps apart (the 45-degree views put the grid's diagonal planes
+    on the principal point's column x.5)."""
+    cams, masks, _ = wolf_views
+    grid = _cube_grid(resolution)
+    sweep = hull.carve_cpu(cams, masks, grid) >= len(cams)
+    got = hull.carve_octree(cams, masks, grid)
+    agree = float((got == sweep).mean())
+    print(f"octree vs plane sweep at {resolution}^3: agreement {agree:.7f}, {int((got != sweep).sum())} voxels differ")
+    assert agree >= 0.99999, agree
+    diff = np.argwhere(got != sweep)
+    if len(diff):
+        _, uv = _dense_centre_samples(cams, masks, grid)
+        u = uv[:, :, diff[:, 0], diff[:, 1], diff[:, 2]]          # (views, 2, n)
+        tie = np.abs(u - np.floor(u) - 0.5) < 1e-6
+        assert tie.any(axis=(0, 1)).all(), "a disagreement that is not a rounding tie"
+
+
+@pytest.mark.parametrize("resolution", [64, 128])
+def test_octree_backend_is_the_cpu_hull(wolf_views, resolution):
+    """visual_hull's default backend gives the plane sweep's hull on wolf (with and without filling)."""
+    cams, masks, _ = wolf_views
+    for fill in (False, True):
+        a = hull.visual_hull(cams, masks, resolution, backend="cpu", fill=fill)
+        b = hull.visual_hull(cams, masks, resolution, grid=a.grid, fill=fill)
+        assert b.count is None and a.count is not None
+        assert np.array_equal(a.occupancy, b.occupancy), int((a.occupancy != b.occupancy).sum())
+    c = hull.visual_hull(cams, masks, resolution, backend="cpu", conservative=True)
+    d = hull.visual_hull(cams, masks, resolution, backend="octree", conservative=True, grid=c.grid)
+    assert np.array_equal(c.occupancy, d.occupancy)
+
+
+def test_unknown_backend_is_refused(wolf_views):
+    cams, masks, _ = wolf_views
+    with pytest.raises(ValueError, match="octree, cpu or gl"):
+        hull.visual_hull(cams, masks, 32, backend="cuda")
+
+
+def _one_camera(width=64, height=48, f=60.0, t=(0.0, 0.0, 3.0)):
+    from avatar_steps.cameras import Camera
+
+    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+    return Camera("c0", width, height, K, np.eye(3), np.array(t))
+
+
+@pytest.mark.parametrize("conservative", [False, True])
+def test_octree_edge_cases(conservative):
+    cam = _one_camera()
+    box = hull.Grid(np.array([-1.0, -1.0, -1.0]), 2.0 / 24, (24, 24, 24))
+    ref = hull.carve_conservative if conservative else hull.carve_cpu
+
+    def both(masks, grid, cams=(cam,)):
+        got = hull.carve_octree(list(cams), masks, grid, conservative=conservative)
+        want = ref(list(cams), masks, grid) >= len(cams)
+        assert got.shape == grid.shape and got.dtype == bool
+        assert np.array_equal(got, want), int((got != want).sum())
+        return got
+
+    # An empty silhouette: nothing.
+    assert not both([np.zeros((48, 64), bool)], box).any()
+    # A silhouette covering the whole image: the voxels in the frustum, and not the ones beyond it
+    # (the box is wider than the image: the octree must not call those full).
+    full = both([np.ones((48, 64), bool)], box)
+    assert 0 < full.sum() < full.size
+    # A single foreground pixel; one on the image's corner.
+    one = np.zeros((48, 64), bool)
+    one[20, 30] = True
+    both([one], box)
+    corner = np.zeros((48, 64), bool)
+    corner[0, 0] = True
+    both([corner], box)
+    # Degenerate grids: one voxel, one row, a flat slab.
+    for shape in [(1, 1, 1), (1, 1, 37), (37, 1, 1), (5, 40, 3)]:
+        both([np.ones((48, 64), bool)], hull.Grid(np.array([-0.3, -0.3, -0.3]), 0.6 / max(shape), shape))
+    # A box reaching behind the camera (the camera inside the grid): that view classifies no
+    # cell, and every voxel of it is tested as the sweeps test it.
+    near = _one_camera(t=(0.0, 0.0, 0.5))
+    disk = np.zeros((48, 64), bool)
+    disk[10:40, 15:50] = True
+    both([disk], box, cams=(near,))
+    both([disk, disk], box, cams=(near, cam))
+
+
+def test_hole_filling_by_blocks_matches_plain_labelling(monkeypatch):
+    """fill_holes labels large crops by 4^3 blocks; it must equal one labelling of the empty space."""
+    from scipy.ndimage import label
+
+    def plain(occ):
+        lab, _ = label(~occ)
+        border = np.concatenate([lab[[0, -1]].ravel(), lab[:, [0, -1]].ravel(), lab[:, :, [0, -1]].ravel()])
+        outside = np.zeros(lab.max() + 1, bool)
+        outside[border] = True
+        outside[0] = False
+        return ~outside[lab]
+
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        shape = tuple(4 * rng.integers(1, 7, 3))
+        occ = rng.random(shape) < rng.uniform(0.3, 0.85)
+        cav = hull._cavities_by_blocks(occ)
+        assert np.array_equal(plain(occ), occ if cav is None else occ | cav)
+    # A hull with cavities punched into it, off-centre in a bigger box, by both paths.
+    occ = np.zeros((150, 170, 160), bool)
+    zz, yy, xx = np.ogrid[:150, :170, :160]
+    occ |= (zz - 70) ** 2 + (yy - 90) ** 2 + (xx - 60) ** 2 < 50 ** 2
+    occ[60:64, 80:83, 50:58] = False           # a cavity
+    occ[90, 100, 70] = False                   # a one-voxel cavity
+    occ[68:72, 88:92, 0:60] = False            # a tunnel to the border: stays open
+    want = plain(occ)
+    assert want[62, 81, 55] and want[90, 100, 70] and not want[70, 90, 30]
+    for direct in (hull._FILL_DIRECT, 0):
+        monkeypatch.setattr(hull, "_FILL_DIRECT", direct)
+        assert np.array_equal(hull.fill_holes(occ), want)
