@@ -19,6 +19,7 @@ report: "workflow/report/workflow.rst"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/datasets.smk"
+include: "workflow/rules/check.smk"
 include: "workflow/rules/hull.smk"
 include: "workflow/rules/pose.smk"
 include: "workflow/rules/reference.smk"

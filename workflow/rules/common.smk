@@ -52,10 +52,11 @@ def runs():
 
 
 def all_targets():
-    return [f"{run_dir(d, v, r)}/metrics.json" for d, v, r in runs()] + [
-        f"{RESULTS}/paper_table.md",
-        f"{RESULTS}/summary.csv",
-    ]
+    return (
+        [f"{run_dir(d, v, r)}/metrics.json" for d, v, r in runs()]
+        + [f"{RESULTS}/{d}/check.json" for d in DATASETS]  # the input check of every dataset
+        + [f"{RESULTS}/paper_table.md", f"{RESULTS}/summary.csv"]
+    )
 
 
 def hull_flags(wildcards):
