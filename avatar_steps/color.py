@@ -36,7 +36,7 @@ def vertex_colors(vertices, faces, cameras, images, masks, edge_px: float = 6.0,
     seen = np.zeros(n, int)
     r = MeshRenderer(vertices, faces)
     for cam, img, m in zip(cameras, images, masks):
-        depth = r.render(cam, shade=False).depth
+        depth = r.render(cam, shade=False, need=("depth",)).depth
         uv, z = cam.project(vertices)
         p = np.floor(uv + 0.5).astype(int)
         ok = (p[:, 0] >= 0) & (p[:, 1] >= 0) & (p[:, 0] < cam.width) & (p[:, 1] < cam.height) & (z > 0)

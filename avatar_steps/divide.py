@@ -33,7 +33,7 @@ def subject_part_maps(cameras, masks, hull_vertices, hull_faces, hull_parts) -> 
     r = MeshRenderer(hull_vertices, hull_faces, labels=hull_parts)
     out = []
     for cam, m in zip(cameras, masks):
-        lab = r.render(cam, shade=False).label
+        lab = r.render(cam, shade=False, need=("label",)).label
         known = lab >= 0
         if not known.any():
             raise ValueError(f"view {cam.id}: the labelled hull does not project into the image")

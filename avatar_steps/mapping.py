@@ -260,7 +260,7 @@ def outline_moves(V, faces, cameras, fields, band_px: float = 2.0, max_step_px: 
     rhs = np.zeros((n, 3))
     r = MeshRenderer(V, faces)
     for cam, (sdf, gx, gy) in zip(cameras, fields):
-        g = r.render(cam, shade=False)
+        g = r.render(cam, shade=False, need=("depth",))
         own = signed_distance(g.mask)
         uv, z = cam.project(V)
         ok = (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] <= cam.height - 1)

@@ -17,6 +17,7 @@ placed on the skeleton's.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -83,9 +84,18 @@ def make_reference(shape=None, faces: int | None = None) -> Reference:
     """The reference body at a phenotype (6 values 0..1, neutral by default), rest pose.
 
     ``faces``: decimate (quadric, Open3D) to about that many triangles; part labels
-    are carried over, and cleaned so that every part is one connected piece.
+    are carried over, and cleaned so that every part is one connected piece. Made once
+    per process for each (phenotype, faces); each call returns its own copy.
     """
-    shape = [0.5] * 6 if shape is None else [float(x) for x in shape]
+    shape = tuple([0.5] * 6 if shape is None else [float(x) for x in shape])
+    r = _make_reference(shape, faces)
+    return Reference(list(r.shape), r.vertices.copy(), r.faces.copy(), r.parts.copy(),
+                     None if r.map_faces is None else r.map_faces.copy(), None if r.map_bary is None else r.map_bary.copy())
+
+
+@lru_cache(maxsize=4)
+def _make_reference(shape: tuple, faces: int | None) -> Reference:
+    shape = list(shape)
     posed = body_mod.pose_body(shape)
     _, _, tris, parts = body_mod._rig()
     V = posed.vertices
@@ -236,7 +246,7 @@ def render_views(vertices, faces, parts, cameras) -> list:
     r = MeshRenderer(vertices, faces, PART_COLORS[parts], parts)
     out = []
     for cam in cameras:
-        g = r.render(cam)
+        g = r.render(cam, shade=False, need=("label", "depth", "face"))
         out.append(ReferenceView(g.mask, g.label, g.depth, g.face, nearest_vertex(g, cam, vertices, faces)))
     r.release()
     return out
@@ -247,7 +257,7 @@ def silhouettes(vertices, faces, cameras) -> list:
     from avatar_steps.render import MeshRenderer
 
     r = MeshRenderer(vertices, faces)
-    out = [r.render(cam, shade=False).mask for cam in cameras]
+    out = [r.render(cam, shade=False, need=("mask",)).mask for cam in cameras]
     r.release()
     return out
 

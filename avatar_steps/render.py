@@ -165,8 +165,13 @@ class MeshRenderer:
             index_element_size=4,
         )
 
-    def render(self, cam: Camera, light_dir=(0.3, 0.8, 0.5), ambient=0.35, shade=True) -> Rendering:
-        """Render from ``cam``; see :class:`Rendering`."""
+    def render(self, cam: Camera, light_dir=(0.3, 0.8, 0.5), ambient=0.35, shade=True, need=None) -> Rendering:
+        """Render from ``cam``; see :class:`Rendering`.
+
+        ``need``: the fields to read back (e.g. ``("mask",)``), the others are None; reading a
+        GL texture back costs more than drawing the mesh, so callers ask only for what they use.
+        """
+        need = set(need) if need is not None else {"rgb", "mask", "depth", "label", "face"}
         ctx = self.ctx
         w, h = cam.width, cam.height
         fbo = _framebuffer(ctx, w, h)
@@ -174,7 +179,8 @@ class MeshRenderer:
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         # glClear with float values is undefined on integer attachments: zero them explicitly.
         zeros = np.zeros((h, w), np.int32).tobytes()
-        fbo.color_attachments[1].write(zeros)
+        if "label" in need:
+            fbo.color_attachments[1].write(zeros)
         fbo.color_attachments[2].write(zeros)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)
@@ -189,20 +195,21 @@ class MeshRenderer:
         self.prog["shade"].value = bool(shade)
         # The label and face attachments clear to 0; shift by one so that -1 means background.
         self.vao.render()
-        rgba = np.frombuffer(fbo.color_attachments[0].read(), np.uint8).reshape(h, w, 4)[::-1]
-        label = np.frombuffer(fbo.color_attachments[1].read(), np.int32).reshape(h, w)[::-1]
         face = np.frombuffer(fbo.color_attachments[2].read(), np.int32).reshape(h, w)[::-1]
-        depth = np.frombuffer(fbo.color_attachments[3].read(), np.float32).reshape(h, w)[::-1]
         mask = face > 0
-        depth = np.where(mask, depth, np.inf).astype(np.float32)
-        label = np.where(mask, label, -1).astype(np.int32)
-        return Rendering(
-            rgb=np.ascontiguousarray(rgba[..., :3]),
-            mask=np.ascontiguousarray(mask),
-            depth=depth,
-            label=label,
-            face=(face - 1).astype(np.int32),
-        )
+        out = Rendering(None, np.ascontiguousarray(mask), None, None, None)
+        if "rgb" in need:
+            rgba = np.frombuffer(fbo.color_attachments[0].read(), np.uint8).reshape(h, w, 4)[::-1]
+            out.rgb = np.ascontiguousarray(rgba[..., :3])
+        if "label" in need:
+            label = np.frombuffer(fbo.color_attachments[1].read(), np.int32).reshape(h, w)[::-1]
+            out.label = np.where(mask, label, -1).astype(np.int32)
+        if "depth" in need:
+            depth = np.frombuffer(fbo.color_attachments[3].read(), np.float32).reshape(h, w)[::-1]
+            out.depth = np.where(mask, depth, np.inf).astype(np.float32)
+        if "face" in need:
+            out.face = (face - 1).astype(np.int32)
+        return out
 
     def release(self):
         self.vao.release()

@@ -42,9 +42,10 @@ class SegmentParams:
 def match_exposure(image: np.ndarray, plate: np.ndarray) -> np.ndarray:
     """The plate scaled by the image's exposure: the median ratio over the pixels where the two
     agree best (the background), so that a plate shot a little brighter or darker still fits."""
-    a = image.astype(np.float32).mean(axis=2) + 1.0
-    b = plate.astype(np.float32).mean(axis=2) + 1.0
-    r = a / b
+    # Every 4th pixel of every 4th row is plenty for a median, and 16 times cheaper.
+    a = image[::4, ::4].astype(np.float32).mean(axis=2) + 1.0
+    b = plate[::4, ::4].astype(np.float32).mean(axis=2) + 1.0
+    r = (a / b).ravel()
     close = np.abs(np.log(r)) < np.quantile(np.abs(np.log(r)), 0.5)
     gain = float(np.median(r[close])) if close.any() else 1.0
     return np.clip(plate.astype(np.float32) * gain, 0, 255).astype(np.uint8)

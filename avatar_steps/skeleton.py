@@ -444,7 +444,10 @@ def _facing(sl: Slices, pelvis: int, foot_dir: np.ndarray) -> np.ndarray:
     phi = sl.orientation[pelvis]  # from x towards z in a Y slice
     major = np.array([np.cos(phi), 0.0, np.sin(phi)])
     F = np.cross(major, UP)
-    if sl.eccentricity[pelvis] < 0.3 and np.linalg.norm(foot_dir) > 1e-6:
+    # A round pelvis section has no axis; a section that the thighs lengthen front to back
+    # (sitting) has the wrong one: the feet then give the facing on their own.
+    agree = abs(np.dot(F, foot_dir)) / max(np.linalg.norm(foot_dir), 1e-12)
+    if (sl.eccentricity[pelvis] < 0.3 or agree < np.cos(np.radians(50))) and np.linalg.norm(foot_dir) > 1e-6:
         F = foot_dir
     F = F / np.linalg.norm(F)
     if np.dot(F, foot_dir) < 0:

@@ -14,8 +14,8 @@ def wolf_run(wolf, tmp_path_factory):
     run = tmp_path_factory.mktemp("run") / "wolf"
     held = run.parent / "wolf_heldout"
     steps = [
-        ("reconstruct", wolf, run, "--resolution", "128"),
-        ("align", run), ("render-reference", run), ("divide", run), ("displace", run),
+        ("reconstruct", wolf, run, "--resolution", "128", "--no-avatar"),
+        ("align", run), ("render-reference", run), ("divide", run), ("displace", run), ("fit", run),
         ("color", wolf, run), ("export", run),
         ("render", WOLF_SPEC, held, "--heldout"),
         ("evaluate", wolf, run, "--heldout", held),

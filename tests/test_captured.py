@@ -62,8 +62,8 @@ def test_focal_from_height_on_exact_silhouettes():
 @pytest.mark.slow
 def test_pipeline_on_roberto(roberto, tmp_path):
     run = tmp_path / "run"
-    for step in (("reconstruct", roberto, run, "--resolution", "64", "--margin", "2"), ("align", run),
-                 ("render-reference", run), ("divide", run), ("displace", run), ("color", roberto, run),
+    for step in (("reconstruct", roberto, run, "--resolution", "64", "--margin", "2", "--no-avatar"), ("align", run),
+                 ("render-reference", run), ("divide", run), ("displace", run), ("fit", run), ("color", roberto, run),
                  ("evaluate", roberto, run)):
         rc, _, err = run_cli(*step)
         assert rc == 0, (step, err)
