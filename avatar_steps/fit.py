@@ -330,11 +330,23 @@ def mesh_laplacian(faces: np.ndarray, n: int):
     return sp.identity(n, format="csr") - sp.diags(1.0 / np.maximum(deg, 1)) @ A
 
 
-def hull_distance(occupancy: np.ndarray, origin, voxel_size: float):
-    """Distance (metres) outside a hull, per voxel, and its gradient: for keeping points inside."""
+def hull_distance(occupancy: np.ndarray, origin, voxel_size: float, max_cells: int = 160):
+    """Distance (metres) outside a hull, per voxel, and its gradient: for keeping points inside.
+
+    Hulls finer than ``max_cells`` along a side are first pooled (a coarse voxel is inside when
+    any of its voxels is), which only widens the hull, so that a 512^3 hull costs what a
+    128^3 one does in time and memory.
+    """
     from scipy.ndimage import distance_transform_edt
 
-    d = distance_transform_edt(~occupancy) * voxel_size
+    occ = np.asarray(occupancy, bool)
+    f = int(np.ceil(max(occ.shape) / max_cells))
+    if f > 1:
+        pad = [(0, (-n) % f) for n in occ.shape]
+        o = np.pad(occ, pad)
+        occ = o.reshape(o.shape[0] // f, f, o.shape[1] // f, f, o.shape[2] // f, f).any(axis=(1, 3, 5))
+        voxel_size = voxel_size * f
+    d = (distance_transform_edt(~occ) * voxel_size).astype(np.float32)
     return d, np.stack(np.gradient(d, voxel_size), axis=-1), np.asarray(origin, float), float(voxel_size)
 
 

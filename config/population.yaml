@@ -1,4 +1,4 @@
-# The spread over subjects: the first 6 of the population spec's 20 subjects at 4, 8 and 16
+# The spread over subjects: the first 6 of the population spec's 100 subjects at 4, 8 and 16
 # views and 64^3 and 128^3; the plots show their mean and range as bands.
 datasets:
   - {name: pop_00, spec: datasets_synthetic/population.yaml, member: 0}

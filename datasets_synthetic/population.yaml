@@ -1,10 +1,10 @@
-# A population of 20 subjects drawn from a seed: phenotypes, poses and clothing colours within
+# A population of 100 subjects drawn from a seed: phenotypes, poses and clothing colours within
 # ranges, each rendered from 16 views at 22.5 degree steps (the sweeps take views evenly from
 # them). `python -m avatar_steps render datasets_synthetic/population.yaml OUT --member K`
 # renders subject K; a config names it as {name: pop_07, spec: ..., member: 7}.
 population:
   name: pop
-  count: 20
+  count: 100
   seed: 2024
   base:
     seed: 0

@@ -59,6 +59,20 @@ def all_targets():
     )
 
 
+# Per-run figures (pose, reference, avatar, animation: a quarter of a sweep's jobs); a large
+# sweep that only wants the table turns them off.
+FIGURES = bool(config.get("figures", True))
+
+
+def figure_inputs(wildcards):
+    if not FIGURES:
+        return {}
+    pats = {"figures": rules.pose_figures.output.centroids, "reference_figure": rules.reference_figure.output.figure,
+            "avatar_figures": rules.avatar_figures.output.avatar, "animated": rules.animate.output.figure}
+    return {k: expand(p, dataset=wildcards.dataset, views=wildcards.views, resolution=wildcards.resolution)
+            for k, p in pats.items()}
+
+
 def hull_flags(wildcards):
     margin = DATASETS[wildcards.dataset].get("margin_px", HULL.get("margin_px", 0))
     return HULL_FLAGS + (f" --margin {margin}" if margin else "")

@@ -3,18 +3,15 @@
 
 rule evaluate:
     input:
+        unpack(figure_inputs),  # the run's figures, unless the config says figures: false
         dataset=dataset_input,
         hull=rules.visual_hull.output.hull,
         cameras=rules.visual_hull.output.cameras,
         timings=rules.visual_hull.output.timings,
         skeleton=rules.fit_skeleton.output.skeleton,
-        figures=rules.pose_figures.output.centroids,
         reference=rules.render_reference.output.views,
-        reference_figure=rules.reference_figure.output.figure,
         avatar=rules.color.output.avatar,
-        avatar_figures=rules.avatar_figures.output.avatar,
         glb=rules.export.output.glb,
-        animated=rules.animate.output.figure,
         heldout=heldout_input,
     output:
         metrics=report(

@@ -83,6 +83,10 @@ properties:
         description: the avatar's shape (avatar.ply) by the body model fitted to the silhouettes (fit) or the paper's 2D mapping (paper); both are written
         enum: [fit, paper]
         default: fit
+  figures:
+    description: make each run's figures (pose, reference, avatar, animation); false for large sweeps
+    type: boolean
+    default: true
   keep_failed:
     description: keep going past a run a stage refuses, recording it (sweeps)
     type: boolean
