@@ -60,11 +60,11 @@ def silhouette_box(cameras: list[Camera], masks: list[np.ndarray], margin_px: fl
 
     A, b = [], []
     for cam, m in zip(cameras, masks):
-        ys, xs = np.nonzero(m)
-        if len(xs) == 0:
+        x0, y0, x1, y1 = _mask_bounds(m)
+        if x1 < x0:
             raise ValueError(f"view {cam.id}: empty silhouette")
-        u0, u1 = xs.min() - 0.5 - margin_px, xs.max() + 0.5 + margin_px
-        v0, v1 = ys.min() - 0.5 - margin_px, ys.max() + 0.5 + margin_px
+        u0, u1 = x0 - 0.5 - margin_px, x1 + 0.5 + margin_px
+        v0, v1 = y0 - 0.5 - margin_px, y1 + 0.5 + margin_px
         P = cam.P
         # u >= u0  <=>  (P0 - u0 P2) . X >= 0 (for points in front); linprog wants A x <= b.
         for row in (P[0] - u0 * P[2], u1 * P[2] - P[0], P[1] - v0 * P[2], v1 * P[2] - P[1], P[2] - 0.05 * np.array([0, 0, 0, 1.0])):
@@ -81,6 +81,15 @@ def silhouette_box(cameras: list[Camera], masks: list[np.ndarray], margin_px: fl
                 raise ValueError("the silhouettes' frustums do not intersect: cameras and masks disagree")
             out[ax] = res.x[ax]
     return lo, hi
+
+
+def _mask_bounds(m: np.ndarray) -> tuple[int, int, int, int]:
+    """First and last foreground column and row (x0, y0, x1, y1); x1 < x0 when empty."""
+    import cv2
+
+    m = np.ascontiguousarray(m)
+    bx, by, bw, bh = cv2.boundingRect(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
+    return bx, by, bx + bw - 1, by + bh - 1
 
 
 def make_grid(lo, hi, resolution: int, pad_voxels: int = 1) -> Grid:
@@ -289,14 +298,14 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
       ``carve_conservative``: identical to ``carve_conservative(...) >= len(cameras)``.
 
     Classification: the summed-area table of the silhouette over a rectangle that
-    contains the cell's projection. The cell centre is projected once; every point
-    of the cell lies within ``R = sigma * d * sqrt(1 + n_max^2) / (z - e)`` pixels of
-    that projection ``c`` (``d`` the cell's half-diagonal, or in centre mode the
-    distance to its farthest voxel centre; ``z - e`` the least depth over the cell,
-    exact for a cube; ``sigma`` the largest singular value of ``K[:2, :2]``;
-    ``n_max`` the largest normalised image coordinate over the grid's box, a convex
-    function so reached at a corner). Every pixel that a voxel of the cell samples
-    (its nearest pixel, ties either way) or that its footprint touches lies in
+    contains the cell's projection. The cell centre is projected once, to ``c``;
+    every point the cell samples (its voxel centres, or in footprint mode all of
+    it) lies in a cube of half-extent ``e`` around the centre, and projects within
+    ``R_u = k_u e / (z_c - e |R[2]|_1)`` and ``R_v = k_v e / (...)`` pixels of ``c``
+    along u and v (``z_c - e |R[2]|_1``: the least depth over the cube, exact;
+    ``k_u``, ``k_v`` from K and the rotation over the grid's box, see
+    ``_radius_constants``). Every pixel that a voxel of the cell samples (its
+    nearest pixel, ties either way) or that its footprint touches lies in
     ``[floor(c - R + 0.5), floor(c + R + 0.5)]`` along each image axis: no
     foreground there means *empty*; all foreground and inside the silhouette's
     bounding box (the table has a ring of background around that box) means
@@ -305,9 +314,10 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     centre plane) classifies no cell; its voxels are all tested exactly. Cost
     grows with the cells near the hull's surface, about N^2, not with the volume.
 
-    Grids of any shape: the root cells cover the next multiple of the root size;
-    cells outside the grid are dropped and the result is clipped. ``count`` (the
-    stencil of the sweeps) is not produced.
+    Grids of any shape: the root cells cover the next multiple of the root size
+    (the octree's root padded); a cell reaching past the grid is split rather than
+    filled and children wholly outside it are dropped. ``count`` (the stencil of the
+    sweeps) is not produced.
     """
     cameras, masks = _undistorted(cameras, masks)
     shape = np.array(grid.shape, np.int64)
@@ -325,11 +335,11 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
         root *= 2
     padded = -(-shape // root) * root
     clipped = bool(np.any(padded != shape))
-    occ = np.zeros(int(np.prod(padded)), bool)  # flat, [x, y, z] order of the padded grid
-    flat_strides = np.array([padded[1] * padded[2], padded[2], 1], np.float64)
+    occ = np.zeros(int(np.prod(shape)), bool)  # flat, [x, y, z] order
+    flat_strides = np.array([shape[1] * shape[2], shape[2], 1], np.float64)
 
     P = np.stack([c.P for c in cameras])
-    radius, rz1 = _radius_constants(cameras, origin, padded * vs)
+    radii, rz1 = _radius_constants(cameras, origin, padded * vs)
     tables = _SilhouetteTables(masks)
     if conservative:
         footprint = _FootprintTest(cameras, masks, grid, padded)
@@ -346,7 +356,7 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
         ext = (0.5 * s if conservative else 0.5 * (s - 1)) * vs  # half-extent of what a cell samples
         alive = np.ones(X.shape[1], bool)
         for v in range(n_views):
-            if s > 1 and not np.isfinite(radius[v]):
+            if s > 1 and not np.all(np.isfinite(radii[v])):
                 continue
             idx = np.flatnonzero(need[v] & alive) if v else np.flatnonzero(need[v])
             if idx.size == 0:
@@ -360,18 +370,20 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
             if s == 1:
                 alive[idx[~tables.sample(v, h)]] = False
                 continue
-            empty, full = tables.classify(v, h, radius[v] * np.sqrt(3.0) * ext, rz1[v] * ext)
+            empty, full = tables.classify(v, h, radii[v, :, None] * ext, rz1[v] * ext)
             alive[idx[empty]] = False
             need[v, idx[full]] = False
         if s == 1:
             occ[(flat_strides @ np.compress(alive, X[:3], axis=1)).astype(np.intp)] = True
             break
         undecided = need.any(axis=0)
+        if clipped:  # a cell reaching past the grid is split, even when full, and its outer children dropped
+            undecided |= np.any((X[:3] + 1.0) * s > shape[:, None], axis=0)
         full = alive & ~undecided
         if full.any():
             base = (flat_strides @ np.compress(full, X[:3], axis=1)).astype(np.intp) * s
             a = np.arange(s)
-            block = ((a[:, None, None] * padded[1] + a[None, :, None]) * padded[2] + a[None, None, :]).ravel()
+            block = ((a[:, None, None] * shape[1] + a[None, :, None]) * shape[2] + a[None, None, :]).ravel()
             occ[(base[:, None] + block[None, :]).ravel()] = True
         split = alive & undecided
         X = (2.0 * np.compress(split, X, axis=1)[:, :, None] + _CHILDREN[:, None, :]).reshape(4, -1)
@@ -381,10 +393,7 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
             inside = np.all(X[:3] * s < shape[:, None], axis=0)
             if not inside.all():
                 X, need = np.compress(inside, X, axis=1), np.compress(inside, need, axis=1)
-    occ = occ.reshape(tuple(int(p) for p in padded))
-    if clipped:
-        return np.ascontiguousarray(occ[: shape[0], : shape[1], : shape[2]])
-    return occ
+    return occ.reshape(tuple(int(n) for n in shape))
 
 
 # Root cell size of the octree: the smallest power of two that leaves at most this many
@@ -395,21 +404,32 @@ _CHILDREN = np.vstack([np.indices((2, 2, 2)).reshape(3, 8), -np.ones((1, 8))])
 
 
 def _radius_constants(cameras, origin, size):
-    """Per view ``sigma * sqrt(1 + n_max^2)`` over the box ``origin + [0, size]`` (inf where
-    the box comes within 1 mm of the camera's centre plane), and ``|R[2]|_1``."""
+    """Per view, the pixel radii (along u and v) of a cube of half-extent 1 around a point
+    of the box ``origin + [0, size]``, times its least depth, and ``|R[2]|_1``.
+
+    For a point of the cube, ``x_cam`` moves by ``R @ d`` with ``|d|_inf <= 1``, so the
+    normalised coordinate ``a = x / z`` moves by ``(R[0] - a_c R[2]) . d / z``, at most
+    ``|R[0] - a_c R[2]|_1 / z_min`` (``a_c`` the centre's, ``z_min`` the least depth over
+    the cube, ``z_c - |R[2]|_1``); that norm is convex in ``a_c``, so its largest value
+    over the box is at the box's extreme ``a`` (a linear-fractional map: at a corner). Then
+    ``u = fx a + skew b + cx`` and ``v = fy b + cy``. A view whose camera the box comes
+    within 1 mm of (or reaches behind) gets infinite radii: it classifies nothing.
+    """
     corners = origin + np.stack(np.meshgrid(*[[0.0, x] for x in size], indexing="ij"), -1).reshape(-1, 3)
     R = np.stack([c.R for c in cameras])
     xc = np.einsum("vij,nj->vni", R, corners) + np.stack([c.t for c in cameras])[:, None]
     z = xc[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        n2 = np.max(np.sum((xc[..., :2] / z[..., None]) ** 2, axis=2), axis=1)
-    K2 = np.stack([c.K[:2, :2] for c in cameras])
-    a = np.sum(K2 ** 2, axis=(1, 2))
-    det = np.abs(K2[:, 0, 0] * K2[:, 1, 1] - K2[:, 0, 1] * K2[:, 1, 0])
-    sigma = np.sqrt(0.5 * (a + np.sqrt(np.maximum(a * a - 4 * det * det, 0.0))))  # largest singular value
-    radius = sigma * np.sqrt(1.0 + n2) * (1.0 + 1e-9)
-    radius[~np.all(z > 1e-3, axis=1)] = np.inf
-    return radius, np.abs(R[:, 2]).sum(axis=1)
+        ab = xc[..., :2] / z[..., None]                                      # (V, 8, 2)
+    ext = np.stack([ab.min(axis=1), ab.max(axis=1)], axis=1)                 # (V, 2 ends, 2 axes)
+    # |R[axis] - a R[2]|_1 at both ends of a's range, the larger one.
+    norms = np.abs(R[:, None, :2, :] - ext[..., None] * R[:, None, None, 2, :]).sum(axis=3).max(axis=1)  # (V, 2)
+    K = np.stack([c.K for c in cameras])
+    ku = np.abs(K[:, 0, 0]) * norms[:, 0] + np.abs(K[:, 0, 1]) * norms[:, 1]
+    kv = np.abs(K[:, 1, 1]) * norms[:, 1]
+    radii = np.stack([ku, kv], axis=1) * (1.0 + 1e-9)
+    radii[~np.all(z > 1e-3, axis=1)] = np.inf
+    return radii, np.abs(R[:, 2]).sum(axis=1)
 
 
 class _SilhouetteTables:
@@ -473,13 +493,13 @@ class _SilhouetteTables:
         return fg, (qi[1] - qi[0]) * (qi[3] - qi[2])
 
     def classify(self, v, h, rad, dz):
-        """(empty, full) of cells whose centres project to ``h`` (3, m) in view v, with
-        radius ``rad / (depth - dz)`` (pixels)."""
+        """(empty, full) of cells whose centres project to ``h`` (3, m) in view v, every pixel
+        they sample within ``rad / (depth - dz)`` (``rad`` (2, 1): along u and v) of the centre's."""
         c = h[:2] / h[2]
         r = h[2]
         r -= dz
-        np.divide(rad, r, out=r)
-        q = np.empty((4, r.size))
+        r = rad / r
+        q = np.empty((4, r.shape[1]))
         np.subtract(c, r, out=q[0::2])
         np.add(c, r, out=q[1::2])
         q += self.w_off[v]
@@ -817,10 +837,9 @@ def visual_hull(
         centre = 0.5 * (lo + hi)
         for c, m in zip(cameras, masks):
             uv, z = c.project(centre[None])
-            ys, xs = np.nonzero(m)
-            du = max(xs.max() - xs.min(), 1) if len(xs) else 1
-            dv = max(ys.max() - ys.min(), 1) if len(ys) else 1
-            if z[0] <= 0 or not (xs.min() - du <= uv[0, 0] <= xs.max() + du and ys.min() - dv <= uv[0, 1] <= ys.max() + dv):
+            x0, y0, x1, y1 = _mask_bounds(m)
+            du, dv = max(x1 - x0, 1), max(y1 - y0, 1)
+            if z[0] <= 0 or not (x0 - du <= uv[0, 0] <= x1 + du and y0 - dv <= uv[0, 1] <= y1 + dv):
                 raise ValueError(f"view {c.id}: the subject seen by the other views is not in front of this camera, "
                                  "where its silhouette is (a wrong rotation or translation?)")
         grid = make_grid(lo, hi, resolution)

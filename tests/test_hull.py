@@ -280,3 +280,43 @@ def test_hole_filling_by_blocks_matches_plain_labelling(monkeypatch):
     for direct in (hull._FILL_DIRECT, 0):
         monkeypatch.setattr(hull, "_FILL_DIRECT", direct)
         assert np.array_equal(hull.fill_holes(occ), want)
+
+
+def test_octree_on_random_cameras_and_shapes():
+    """Cameras at random poses (skewed, off-centre K, near and far, some close to the box) over
+    random blobs: the octree equals testing every voxel, and the footprint sweep exactly."""
+    from scipy.spatial.transform import Rotation
+
+    from avatar_steps.cameras import Camera
+
+    rng = np.random.default_rng(7)
+    for trial in range(12):
+        centres = rng.uniform(-0.4, 0.4, (4, 3))
+        radii = rng.uniform(0.1, 0.3, 4)
+        cams, masks = [], []
+        for v in range(int(rng.integers(1, 6))):
+            w, h = int(rng.integers(40, 120)), int(rng.integers(40, 120))
+            f = rng.uniform(40, 150)
+            K = np.array([[f, rng.uniform(-5, 5), rng.uniform(0, w - 1)], [0, f * rng.uniform(0.8, 1.2), rng.uniform(0, h - 1)],
+                          [0, 0, 1.0]])
+            Rm = Rotation.from_rotvec(rng.normal(size=3) * rng.uniform(0, np.pi)).as_matrix()
+            dist = rng.uniform(1.2, 4.0)
+            t = np.array([0, 0, dist]) - Rm @ rng.normal(0, 0.05, 3)
+            cam = Camera(f"c{v}", w, h, K, Rm, t)
+            yy, xx = np.mgrid[:h, :w]
+            m = np.zeros((h, w), bool)
+            for c, r in zip(centres, radii):
+                uv, z = cam.project(c[None])
+                m |= (xx - uv[0, 0]) ** 2 + (yy - uv[0, 1]) ** 2 < (f * r / z[0]) ** 2
+            if m.any():
+                cams.append(cam)
+                masks.append(m)
+        if not cams:
+            continue
+        n = int(rng.integers(17, 70))
+        shape = tuple(int(x) for x in rng.integers(max(1, n // 3), n + 1, 3))
+        grid = hull.Grid(np.array([-0.7, -0.7, -0.7]), 1.4 / n, shape)
+        dense, _ = _dense_centre_samples(cams, masks, grid)
+        assert np.array_equal(hull.carve_octree(cams, masks, grid), dense), trial
+        ref = hull.carve_conservative(cams, masks, grid) >= len(cams)
+        assert np.array_equal(hull.carve_octree(cams, masks, grid, conservative=True), ref), trial
