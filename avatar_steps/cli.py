@@ -929,7 +929,7 @@ def run_pipeline(ds: io.Dataset, args, avatar: bool = True) -> Reconstruction:
     F, parts = al.faces, al.parts
     if args.method == "paper" or args.refine:
         t = time.perf_counter()
-        ref_views = reference.render_views(al.vertices, F, parts, cams)
+        ref_views = reference.render_views(al.vertices, F, parts, cams, nearest=False)
         timings["render_reference"] = time.perf_counter() - t
         t = time.perf_counter()
         sub = divide.subject_part_maps(cams, masks, hmesh[0], hmesh[1], divide.label_points(hmesh[0], al.vertices, parts))

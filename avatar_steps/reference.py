@@ -239,15 +239,19 @@ class ReferenceView:
     vertex: np.ndarray
 
 
-def render_views(vertices, faces, parts, cameras) -> list:
-    """Render the aligned reference from every camera (one GL context, one set of buffers)."""
+def render_views(vertices, faces, parts, cameras, nearest: bool = True) -> list:
+    """Render the aligned reference from every camera (one GL context, one set of buffers).
+
+    ``nearest``: also the nearest vertex per pixel (the stage's files keep it; the mapping
+    itself needs only the parts and the depth)."""
     from avatar_steps.render import MeshRenderer
 
     r = MeshRenderer(vertices, faces, PART_COLORS[parts], parts)
     out = []
     for cam in cameras:
         g = r.render(cam, shade=False, need=("label", "depth", "face"))
-        out.append(ReferenceView(g.mask, g.label, g.depth, g.face, nearest_vertex(g, cam, vertices, faces)))
+        out.append(ReferenceView(g.mask, g.label, g.depth, g.face,
+                                 nearest_vertex(g, cam, vertices, faces) if nearest else None))
     r.release()
     return out
 
