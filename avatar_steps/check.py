@@ -9,8 +9,8 @@ stages (the plane-sweep hull, its marching-cubes surface, the one renderer, the 
   about the hull's vertical axis; opposite views see nearly the same outline, so the spread is
   also measured modulo 180 degrees);
 - **frame**: a silhouette touching the image border is a subject cut by the frame; the view, the
-  border, the body height where the border runs (from the hull) and the share of the subject
-  outside the frame are reported. For the rest of the check such a border is *unknown*, not
+  border, the body height where the border runs (from the hull: "bottom: at the knees") and the
+  share of the subject outside the frame are reported. For the rest of the check such a border is *unknown*, not
   background: the view's mask is padded there with foreground so that it carves nothing;
 - **consistency**: the hull carved from all views is rendered back into every view. Where the
   data are consistent each silhouette is covered (up to thin slivers of the voxel sampling); a
@@ -27,7 +27,7 @@ stages (the plane-sweep hull, its marching-cubes surface, the one renderer, the 
 
 Every reason carries a code, the view where it concerns one, the measured value and the
 threshold. The verdict is ``unusable`` when a reason is, else ``doubtful`` when a reason is, else
-``good``. The thresholds below were set on the shipped specs and on copies of them damaged on
+``good``; a ``note`` (a hand touching the frame) is reported and changes nothing. The thresholds below were set on the shipped specs and on copies of them damaged on
 purpose (``workflow/scripts/calibrate_check.py``, ``avatar_steps.damage``); each comment gives the
 numbers they separate (wolf and the pose specs at 8 views of 256x512, hull 128^3).
 """
@@ -43,10 +43,11 @@ from avatar_steps.cameras import Camera
 # ---------------------------------------------------------------- thresholds
 #: Resolution of the check's hulls: 128^3 (1.2-1.5 cm voxels on a standing person). The undamaged
 #: specs' silhouettes are then covered by the reprojected hull to the opening below (uncovered share
-#: 0.000 on all 7 specs); 192^3 gave the same shares at twice the time.
+#: 0.000 on all 9 pose and wolf specs); 192^3 gave the same shares at twice the time.
 CHECK_RESOLUTION = 128
 #: Views needed at all: two views carve a diamond-shaped prism, not a body (the sweep's 2-view
-#: runs are all refused by the pose stage).
+#: runs are all refused by the pose stage; wolf's 3 views are refused too, but the check says so
+#: through the pose stage's own refusal, doubtful).
 MIN_VIEWS = 3
 #: Largest gap between the views' azimuths around the subject: beyond it one side of the subject
 #: is never seen (3 views at 120 degrees pass).
@@ -63,17 +64,17 @@ BORDER_MIN_PX = 2
 #: the other views, which the cut view leaves unknown there, rendered through that view with its
 #: image grown past the border). Below CUT_NOTE_SHARE a side or top border only touches the
 #: subject: noted, the verdict unchanged (the shipped legs_apart and turned_torso specs have a hand
-#: at the side border of some views, 0.8 % and 0.1 % outside, and reconstruct to 2.0 and 2.2 mm;
-#: roberto's and miki's fingertips touch it, 0.0 %).
+#: at the side border of some views, 0.8 % and 0.1 % outside, and reconstruct to 1.1 and 1.0 mm
+#: (fit); lean 0.2 %, 1.1 mm; roberto's and miki's fingertips touch it, 0.0 %).
 CUT_NOTE_SHARE = 0.02
-#: Beyond the bottom border the feet are lost first, and the pose stage takes the lowest slices
-#: for the feet: any loss over this share is unusable. One view of wolf cut at the ankles (4.9 %
-#: outside): surface 4.4 mm but MPJPE 38.6 cm (the skeleton is upside down in its legs); at the
-#: shins (10.8 %): 8.4 mm, 41 cm; at the knees (19.5 %): refused. A sole on the bottom row is noted.
+#: Beyond the bottom border the feet are lost first, and the pose stage reads the facing from
+#: them: any loss over this share is unusable. One view of wolf cut at the ankles (4.9 % outside):
+#: surface 5.2 mm (fit; 10.5 mm paper) but MPJPE 38.6 cm, left and right swapped; at the shins
+#: (10.8 %): 6.1 mm, 40.9 cm; at the knees (19.5 %): refused. A sole on the bottom row is noted.
 CUT_FEET_SHARE = 0.005
 #: Beyond the top or a side border: from this share the set is unusable; between CUT_NOTE_SHARE
 #: and it, doubtful. A cut through the middle of the head in one view (2.3 % outside) reconstructs
-#: to 2.1 mm and 2.8 cm (doubtful); larger top or side cuts were not in the calibration (a guess:
+#: to 1.3 mm and 2.8 cm (doubtful); larger top or side cuts were not in the calibration (a guess:
 #: twice the head's cut).
 CUT_UNUSABLE_SHARE = 0.04
 #: Side length (pixels) of the opening that keeps only compact uncovered regions: slivers along
@@ -82,9 +83,9 @@ CUT_UNUSABLE_SHARE = 0.04
 CORE_OPEN_PX = 7
 #: Share of a mask left uncovered by the all-view hull (after the opening) that one view must
 #: explain to be named: removing it brings the others under EXPLAINED_RATIO of it. Undamaged specs:
-#: 0.000; miki 0.015, roberto 0.035 (rough turntable calibration: fingertips, doubtful); wolf's
-#: left hand painted out of one view 0.028 (2.4 mm: doubtful); a camera panned by 0.5 degree
-#: 0.005 (6.6 mm: passes).
+#: 0.000; miki 0.015, roberto 0.036 (rough turntable calibration: fingertips, doubtful); wolf's
+#: left hand painted out of one view 0.028 (1.6 mm fit, 5.8 mm paper: doubtful); a camera panned
+#: by 0.5 degree 0.005 (5.7 mm: passes).
 EXPLAINED_MIN = 0.01
 #: The culprit's removal must bring the others' uncovered share under this fraction of the
 #: all-view value (missing arm: 0.092 -> 0.000; camera panned 5 degrees: 0.98 -> 0.000).
@@ -95,13 +96,14 @@ DISAGREE_DOUBTFUL = 0.03
 #: Uncovered share from which a mask lacking a part, or views that disagree, make the set
 #: unusable: an arm painted out of one view carves 0.092 (wolf), 0.101 (step), 0.077 (roberto)
 #: of another view's silhouette away, and each run is refused by the pose stage; a hand, 0.028,
-#: reconstructs to 2.4 mm.
+#: reconstructs to 1.6 mm.
 UNUSABLE_MISSING = 0.06
 #: A culprit camera is unusable when re-registering it needs an image shift (pan or tilt) of this
-#: many pixels or more, or when this share of a silhouette is carved away: on wolf a pan or tilt of
-#: 1 degree is 11 px (tilt 1: the feet carved, refused; pan 1: 9.6 mm, the one survivor), 1.5 to 5
-#: degrees all refused; a roll shifts the outline less (roll 3 and 5 degrees: 4.4 and 5.8 mm,
-#: doubtful); 0.5 degree (5 px) leaves 0.5 % uncovered, under EXPLAINED_MIN (6.6 mm).
+#: many pixels or more, or when this share of a silhouette is carved away. On wolf (f = 620 px) a
+#: pan or tilt of 1 degree is 11 px: tilt 1 carves the feet (refused), pan 1 reconstructs to
+#: 11.5 mm (the one survivor, a false alarm); 1.5, 2 and 5 degrees are all refused (also on
+#: arms_raised); a roll moves the outline less (roll 3 and 5 degrees: 3.5 and 5.7 mm, doubtful);
+#: 0.5 degree (5 px) leaves 0.5 % uncovered, under EXPLAINED_MIN (5.7 mm, passes).
 CAMERA_UNUSABLE_PX = 8.0
 CAMERA_UNUSABLE_MISSING = 0.3
 #: Own-view share (own mask uncovered by the all-view hull) above which the culprit's own mask is
@@ -112,7 +114,8 @@ MAX_SHIFT_PX = 80
 MAX_ROLL_DEG = 8.0
 #: Views (share) in which each forearm must stand clear of the projected torso; below, the arms
 #: merge with the torso in most views (self-occlusion). Wolf: each arm clear in 6 of 8 views,
-#: arms_forward 4 of 8.
+#: arms_forward and sit_on_air 4 of 8; wolf with its arms hanging against the torso: 0 of 8
+#: (reconstructs to 2.6 mm with 8 views, but MPJPE 10.4 cm with 4: doubtful).
 MIN_ARM_CLEAR_SHARE = 0.25
 
 VERDICTS = ("good", "doubtful", "unusable")
@@ -480,11 +483,16 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
                 shift = float(np.hypot(*off["shift_px"]))
                 bad_cam = shift >= CAMERA_UNUSABLE_PX or worst >= CAMERA_UNUSABLE_MISSING
                 det.update({"offset": off, "shift_px": shift})
+                if off["iou_after"] >= 0.5:
+                    how = (f"their hull matches this mask only after turning the camera by about "
+                           f"{off['rotation_deg']:.1f} degrees (pan {off['pan_deg']:.1f}, tilt {off['tilt_deg']:.1f}, "
+                           f"roll {off['roll_deg']:.0f}; IoU {off['iou_before']:.2f} -> {off['iou_after']:.2f})")
+                else:
+                    bad_cam = True
+                    how = (f"no shift or roll of up to {MAX_SHIFT_PX} px / {MAX_ROLL_DEG:.0f} degrees lays this mask on "
+                           f"their hull (IoU {off['iou_after']:.2f}): the camera is far off, or looks elsewhere")
                 add("camera_misaligned", "unusable" if bad_cam else "doubtful",
-                    f"the camera disagrees with the other views: their hull matches this mask only after turning the "
-                    f"camera by about {off['rotation_deg']:.1f} degrees (pan {off['pan_deg']:.1f}, tilt "
-                    f"{off['tilt_deg']:.1f}, roll {off['roll_deg']:.0f}; IoU {off['iou_before']:.2f} -> "
-                    f"{off['iou_after']:.2f}); {worst:.1%} of a silhouette is carved away{also}",
+                    f"the camera disagrees with the other views: {how}; {worst:.1%} of a silhouette is carved away{also}",
                     view=vid, value=shift, threshold=CAMERA_UNUSABLE_PX, rotation_deg=off["rotation_deg"],
                     uncovered=worst, **det)
             elif missing[k] < OWN_MISSING:

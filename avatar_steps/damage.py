@@ -28,10 +28,6 @@ def copy_dataset(src, dst) -> Path:
     return dst
 
 
-def _view_index(root: Path, view: str) -> int:
-    return list(yaml.safe_load((root / "dataset.yaml").read_text())["views"]).index(view)
-
-
 def _true_camera(root: Path, view: str):
     p = root / "gt" / "cameras.json"
     return {c.id: c for c in io.read_cameras(p if p.is_file() else root / "cameras.json")}[view]

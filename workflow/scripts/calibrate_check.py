@@ -2,24 +2,25 @@
 
 Renders the shipped specs (datasets_synthetic/*.yaml) and copies of them damaged by
 avatar_steps.damage (a limb painted over by the background plate in one view, a camera turned by
-0.5 to 5 degrees, a frame that cuts the subject at the knees, ankles or head, an object in one shot,
-two or three views only) plus poses the pose stage finds hard (arms hanging against the torso,
-arms crossed), then for every set runs
+0.5 to 5 degrees, a frame that cuts the subject at the knees, shins, ankles or head, an object in
+one shot, two or three views only) plus poses the pose stage finds hard (the shipped lean,
+sit_on_air and arms_crossed specs; wolf with its arms hanging against the torso), then for every set runs
 
 - the check (``check_folder``, as ``python -m avatar_steps check``), and
-- the reconstruction as far as the avatar's shape: ``reconstruct`` (masks, hull, skeleton),
-  ``align``, ``render-reference``, ``divide``, ``displace``, in process; the avatar the pipeline
-  keeps (``avatar_paper.json``'s choice, the paper's mapping or its silhouette-refined version) is
-  measured against gt/mesh.ply with Open3D (``evaluate.surface_metrics``, the symmetric mean
-  surface distance of ``metrics.json``'s ``surface_mean_m``). A run a stage refuses counts as
-  failed.
+- the reconstruction, ``python -m avatar_steps reconstruct DATASET RUN --resolution R --method M``
+  (in process): masks, hull, skeleton, aligned reference, the avatar (``--method fit``, the
+  default, or ``paper``), colour, glTF and metrics.json against gt/, whose ``surface_mean_m``
+  (the symmetric mean surface distance, Open3D) is the error predicted, and ``mpjpe_m``. A run a
+  stage refuses counts as failed;
 
 and writes benchmarks/out/check_calibration.csv with a printed confusion summary: how well the
 verdict predicts a bad reconstruction (a surface error over 25 mm, or a refused run).
 
-    .venv/bin/python workflow/scripts/calibrate_check.py [--work DIR] [--out CSV] [--only NAME ...]
+    .venv/bin/python workflow/scripts/calibrate_check.py [--method fit|paper] [--work DIR] [--out CSV]
+        [--only NAME ...]
 
-About 4 minutes on two cores (~30 sets, each ~2 s of check and ~5 s of reconstruction).
+About 10 minutes on two cores with the fit method (38 sets, each ~2 s of check and ~12 s of
+reconstruction), 6 with the paper's.
 """
 
 from __future__ import annotations
@@ -37,12 +38,13 @@ import yaml
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from avatar_steps import check, cli, damage, evaluate, io, synthetic  # noqa: E402
+from avatar_steps import check, cli, damage, io, synthetic  # noqa: E402
 
 BAD_MM = 25.0     # the issue's criterion: a mean surface error over 25 mm
 BAD_MPJPE_CM = 10.0  # a second reading: a skeleton too wrong to animate (joints 10 cm off on average)
 SPECS = REPO / "datasets_synthetic"
 POSES = ["arms_raised", "arms_forward", "legs_apart", "step", "turned_torso", "turned_away"]
+HARD_POSES = ["lean", "sit_on_air", "arms_crossed"]  # issue 9, item 2
 
 
 def _wolf_variant(name, pose, count=8):
@@ -54,14 +56,13 @@ def _wolf_variant(name, pose, count=8):
 
 
 ARMS_DOWN = {"upperarm01.L": [0, 0, -38], "upperarm01.R": [0, 0, 38]}
-ARMS_CROSSED = {"upperarm01.L": [-20, -60, -30], "upperarm01.R": [-20, 60, 30],
-                "lowerarm01.L": [0, -90, 0], "lowerarm01.R": [0, 90, 0]}
 
 # name: (source, damage or None, check/reconstruct views, resolution, margin, what it is)
 # source: a spec name in datasets_synthetic/, or ("variant", spec dict)
 CASES = {
     "wolf": ("wolf", None, None, 128, 0, "shipped"),
     **{p: (p, None, None, 128, 0, "shipped") for p in POSES},
+    **{p: (p, None, None, 128, 0, "shipped, hard pose") for p in HARD_POSES},
     "roberto": ("roberto", None, None, 64, 2, "shipped, captured-style (paper: 64^3, margin 2)"),
     "miki": ("miki", None, None, 128, 1, "shipped, captured-style (paper: 128^3, margin 1)"),
     "wolf_v4": ("wolf", None, 4, 64, 0, "4 views at 90 degrees"),
@@ -95,9 +96,10 @@ CASES = {
     "wolf_cut_shins": ("wolf", lambda d: damage.cut_at(d, "view_00", "shin"), None, 128, 0, "view_00 cut at the shins"),
     "wolf_cut_head": ("wolf", lambda d: damage.cut_at(d, "view_00", "head", "top"), None, 128, 0,
                       "view_00 cut through the head"),
-    "arms_down": (("variant", _wolf_variant("arms_down", ARMS_DOWN)), None, None, 128, 0, "arms against the torso"),
-    "arms_down_v4": (("variant", _wolf_variant("arms_down", ARMS_DOWN)), None, 4, 128, 0, "arms against the torso, 4 views"),
-    "arms_crossed": (("variant", _wolf_variant("arms_crossed", ARMS_CROSSED)), None, None, 128, 0, "arms crossed"),
+    "wolf_arms_down": (("variant", _wolf_variant("wolf_arms_down", ARMS_DOWN)), None, None, 128, 0,
+                       "wolf, arms hanging against the torso"),
+    "wolf_arms_down_v4": (("variant", _wolf_variant("wolf_arms_down", ARMS_DOWN)), None, 4, 128, 0,
+                          "wolf, arms against the torso, 4 views"),
 }
 
 
@@ -129,31 +131,23 @@ def _quiet(argv) -> tuple[int, str]:
     return rc, lines[-1][len("error: "):] if lines else ""
 
 
-def reconstruct(ds: Path, run: Path, views, resolution, margin) -> dict:
-    """The pipeline up to the avatar's shape; its surface error against the truth."""
+def reconstruct(ds: Path, run: Path, views, resolution, margin, method) -> dict:
+    """``reconstruct`` (the whole pipeline in one process) and its metrics.json against gt/."""
     t = time.perf_counter()
-    args = ["reconstruct", str(ds), str(run), "--resolution", str(resolution)]
+    argv = ["reconstruct", str(ds), str(run), "--resolution", str(resolution), "--method", method]
     if views:
-        args += ["--views", str(views)]
+        argv += ["--views", str(views)]
     if margin:
-        args += ["--margin", str(margin)]
-    out = {}
-    for argv in (args, ["align", str(run)], ["render-reference", str(run)], ["divide", str(run)],
-                 ["displace", str(run)]):
-        rc, msg = _quiet(argv)
-        if rc != 0:
-            out.update({"failed_stage": argv[0], "failed": msg})
-            break
-    m = io.read_json(run / "metrics.json") if (run / "metrics.json").is_file() else {}
+        argv += ["--margin", str(margin)]
+    rc, msg = _quiet(argv)
+    out = {"failed_stage": "reconstruct", "failed": msg or f"exit status {rc}"} if rc != 0 else {}
+    m = io.read_json(run / "metrics.json") if rc == 0 and (run / "metrics.json").is_file() else {}
     out["hull_iou"] = m.get("hull_iou")
     out["mpjpe_cm"] = None if m.get("mpjpe_m") is None else 100 * m["mpjpe_m"]
-    if "failed" not in out:
-        info = io.read_json(run / "avatar_paper.json")
-        name = f"avatar_{info.get('avatar', 'paper')}.ply"
-        V, F, _, _ = io.read_mesh(run / name)
-        gv, gf, _, _ = io.read_mesh(ds / "gt" / "mesh.ply")
-        s = evaluate.surface_metrics(V, F, gv, gf)
-        out.update({"avatar": name, "surface_mean_mm": 1000 * s["surface_mean_m"], "surface_p95_mm": 1000 * s["surface_p95_m"]})
+    if m.get("surface_mean_m") is not None:
+        out.update({"surface_mean_mm": 1000 * m["surface_mean_m"], "surface_p95_mm": 1000 * m["surface_p95_m"]})
+    elif rc == 0:
+        out.update({"failed_stage": "evaluate", "failed": "no surface_mean_m in metrics.json"})
     out["reconstruct_s"] = time.perf_counter() - t
     return out
 
@@ -163,6 +157,7 @@ def main(argv=None) -> int:
     ap.add_argument("--work", default=str(REPO / "results" / "check_calibration"), help="datasets and runs")
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "out" / "check_calibration.csv"))
     ap.add_argument("--only", nargs="*", default=None, help="run only these cases")
+    ap.add_argument("--method", choices=["fit", "paper"], default="fit", help="reconstruct's avatar method")
     args = ap.parse_args(argv)
     work = Path(args.work)
     rows = []
@@ -178,11 +173,11 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         r = check.check_folder(ds, views, margin_px=margin)
         t_check = time.perf_counter() - t
-        rec = reconstruct(ds, work / "runs" / name, views, res, margin)
+        rec = reconstruct(ds, work / "runs" / args.method / name, views, res, margin, args.method)
         main_reason = next((x for x in r.reasons if x.severity == r.verdict), None)
         bad = "failed" in rec or rec.get("surface_mean_mm", 0) > BAD_MM
         bad_pose = bad or (rec.get("mpjpe_cm") or 0) > BAD_MPJPE_CM
-        row = {"case": name, "what": what, "views": views or len(io.Dataset(ds).view_ids), "resolution": res,
+        row = {"case": name, "what": what, "method": args.method, "views": views or len(io.Dataset(ds).view_ids), "resolution": res,
                "margin_px": margin, "verdict": r.verdict,
                "reasons": ";".join(f"{x.severity}:{x.code}" + (f"@{x.view}" if x.view else "") for x in r.reasons),
                "main_value": None if main_reason is None else main_reason.value,
