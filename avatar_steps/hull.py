@@ -348,31 +348,35 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     X = np.ones((4, int(np.prod(padded // root))))
     X[:3] = np.indices(tuple(int(p) for p in padded // root)).reshape(3, -1)
     need = np.ones((n_views, X.shape[1]), bool)  # need[v, c]: view v not yet known full for cell c
+    blind = [not np.all(np.isfinite(r)) for r in radii]
     s = root
     while True:
         Ms = np.diag([s * vs, s * vs, s * vs, 1.0])
         Ms[:3, 3] = origin + 0.5 * s * vs
-        A = P @ Ms  # (V, 3, 4): cell index -> homogeneous pixel of the cell centre
+        A = list(P @ Ms)  # per view (3, 4): cell index -> homogeneous pixel of the cell centre
         ext = (0.5 * s if conservative else 0.5 * (s - 1)) * vs  # half-extent of what a cell samples
+        with np.errstate(invalid="ignore"):  # inf * 0 for blind views at voxel size: unused
+            rads = list(radii[:, :, None] * ext)
+        dzs = (rz1 * ext).tolist()
         alive = np.ones(X.shape[1], bool)
         for v in range(n_views):
-            if s > 1 and not np.all(np.isfinite(radii[v])):
+            if s > 1 and blind[v]:
                 continue
-            idx = np.flatnonzero(need[v] & alive) if v else np.flatnonzero(need[v])
+            idx = (need[v] & alive).nonzero()[0] if v else need[v].nonzero()[0]
             if idx.size == 0:
                 continue
+            # The cells tested are alive and need view v: they stay alive unless empty, and
+            # need it further unless full.
             if s == 1 and conservative:
-                hit = footprint.hits(v, np.take(X[:3], idx, axis=1).astype(np.intp))
-                alive[idx[~hit]] = False
+                alive[idx] = footprint.hits(v, np.take(X[:3], idx, axis=1).astype(np.intp))
                 continue
             # (np.take keeps the gathered columns C-ordered: the matmul then runs in BLAS)
             h = A[v] @ (X if idx.size == X.shape[1] else np.take(X, idx, axis=1))
             if s == 1:
-                alive[idx[~tables.sample(v, h)]] = False
+                alive[idx] = tables.sample(v, h)
                 continue
-            empty, full = tables.classify(v, h, radii[v, :, None] * ext, rz1[v] * ext)
-            alive[idx[empty]] = False
-            need[v, idx[full]] = False
+            kept, need[v, idx] = tables.classify(v, h, rads[v], dzs[v])
+            alive[idx] = kept
         if s == 1:
             occ[(flat_strides @ np.compress(alive, X[:3], axis=1)).astype(np.intp)] = True
             break
@@ -433,12 +437,14 @@ def _radius_constants(cameras, origin, size):
 
 
 class _SilhouetteTables:
-    """All views' silhouettes cropped to their bounding boxes with a ring of background,
-    stacked in one image: its summed-area table (windows) and itself (voxel samples).
+    """Each view's silhouette cropped to its bounding box with a ring of background, and
+    the crop's summed-area table, all in two flat buffers: the tables for the windows,
+    the crops for the voxel samples.
 
     Outside its bounding box a silhouette has no foreground, so a window clipped to the
     ringed box has the same foreground count, and one reaching past the box holds a ring
-    pixel, hence is never all foreground. Offsets map image pixels into the stack.
+    pixel, hence is never all foreground. Each view's block starts at a whole row of its
+    own width, so its offset is a row offset folded into the y bounds.
     """
 
     def __init__(self, masks):
@@ -449,31 +455,38 @@ class _SilhouetteTables:
             m = np.ascontiguousarray(m)
             m8s.append(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
         rects = [cv2.boundingRect(m) for m in m8s]
-        width = max(r[2] for r in rects) + 2
-        rows = np.cumsum([0] + [r[3] + 2 for r in rects])
-        stack = np.zeros((int(rows[-1]), width), np.uint8)
-        for m, (bx, by, bw, bh), r0 in zip(m8s, rects, rows):
-            stack[r0 + 1:r0 + 1 + bh, 1:1 + bw] = m[by:by + bh, bx:bx + bw]
+        rows_c, rows_s, nc, ns = [], [], 0, 0
+        for bx, by, bw, bh in rects:
+            rows_c.append(-(-nc // (bw + 2)))  # first row of the crop, in rows of its width
+            nc = (rows_c[-1] + bh + 2) * (bw + 2)
+            rows_s.append(-(-ns // (bw + 3)))
+            ns = (rows_s[-1] + bh + 3) * (bw + 3)
+        self.stack = np.zeros(nc, np.uint8)
+        self.sat = np.empty(ns, np.int32)
         saved = cv2.getNumThreads()
         cv2.setNumThreads(1)  # small images: OpenCV's worker threads cost more than they give
         try:
-            self.sat = cv2.integral(stack, sdepth=cv2.CV_32S).ravel()
+            for m, (bx, by, bw, bh), rc, rs in zip(m8s, rects, rows_c, rows_s):
+                crop = self.stack[rc * (bw + 2):(rc + bh + 2) * (bw + 2)].reshape(bh + 2, bw + 2)
+                crop[1:-1, 1:-1] = m[by:by + bh, bx:bx + bw]
+                cv2.integral(crop, self.sat[rs * (bw + 3):(rs + bh + 3) * (bw + 3)].reshape(bh + 3, bw + 3),
+                             sdepth=cv2.CV_32S)
         finally:
             cv2.setNumThreads(saved)
-        self.sat_stride = width + 1
-        self.stack = stack.ravel()
-        self.stride = width
-        bx, by, bw, bh = (np.array(x, np.float64) for x in zip(*rects))
-        r0 = rows[:-1].astype(np.float64)
+        self.itype = np.int32 if ns < 2 ** 31 else np.int64  # indices into the buffers
+        self.sat_stride = [bw + 3 for _, _, bw, _ in rects]
+        self.stride = [bw + 2 for _, _, bw, _ in rects]
         e = 1e-6  # float slack of the projections
-        # Window rows x0, x1, y0, y1 (x1, y1 exclusive) in the stack from c -+ R.
-        self.w_off = np.stack([0.5 - e - bx + 1, 1.5 + e - bx + 1, 0.5 - e - by + 1 + r0, 1.5 + e - by + 1 + r0], 1)[..., None]
-        self.w_lo = np.stack([0 * bx, 0 * bx + 1, r0, r0 + 1], 1)[..., None]
-        self.w_hi = np.stack([bw + 1, bw + 2, r0 + bh + 1, r0 + bh + 2], 1)[..., None]
-        # Voxel samples: the nearest pixel, clipped to the ring, into the stack.
-        self.s_lo = np.stack([bx - 1, by - 1], 1)[..., None]
-        self.s_hi = np.stack([bx + bw, by + bh], 1)[..., None]
-        self.s_off = np.stack([0.5 - bx + 1, 0.5 - by + 1 + r0], 1)[..., None]
+        # Windows [x0, x1) x [y0, y1) in the ringed crop from c -+ R: ends (lo, hi) x axes (x, y).
+        self.w_off, self.w_lo, self.w_hi, self.s_lo, self.s_hi, self.s_off = [], [], [], [], [], []
+        for (x, y, w, h), rc, rs in zip(rects, rows_c, rows_s):
+            self.w_off.append(np.array([[0.5 - e - x + 1, 0.5 - e - y + 1 + rs], [1.5 + e - x + 1, 1.5 + e - y + 1 + rs]])[..., None])
+            self.w_lo.append(np.array([[0.0, rs], [1.0, rs + 1]])[..., None])
+            self.w_hi.append(np.array([[w + 1.0, rs + h + 1], [w + 2.0, rs + h + 2]])[..., None])
+            # Voxel samples: the nearest pixel, clipped to the ring, into the crop.
+            self.s_lo.append(np.array([[x - 1.0], [y - 1.0]]))
+            self.s_hi.append(np.array([[x + w + 0.0], [y + h + 0.0]]))
+            self.s_off.append(np.array([[0.5 - x + 1], [0.5 - y + 1 + rc]]))
 
     def sample(self, v, h):
         """Whether each voxel centre (homogeneous pixels ``h`` (3, m) in view v) hits foreground."""
@@ -481,30 +494,27 @@ class _SilhouetteTables:
             c = h[:2] / h[2]
             np.clip(c, self.s_lo[v], self.s_hi[v], out=c)
             c += self.s_off[v]
-            pix = c.astype(np.intp)
-        return self.stack.take(pix[1] * self.stride + pix[0], mode="clip") != 0
-
-    def _windows(self, q, lo, hi):
-        """Foreground count and area of the windows ``q`` (4, m): float bounds x0, x1, y0, y1."""
-        np.clip(q, lo, hi, out=q)
-        qi = q.astype(np.intp)
-        t = self.sat.take((qi[2:] * self.sat_stride)[:, None, :] + qi[None, :2], mode="clip")
-        fg = t[1, 1] - t[0, 1] - t[1, 0] + t[0, 0]
-        return fg, (qi[1] - qi[0]) * (qi[3] - qi[2])
+            pix = c.astype(self.itype)
+        return self.stack.take(pix[1] * self.stride[v] + pix[0], mode="clip") != 0
 
     def classify(self, v, h, rad, dz):
-        """(empty, full) of cells whose centres project to ``h`` (3, m) in view v, every pixel
-        they sample within ``rad / (depth - dz)`` (``rad`` (2, 1): along u and v) of the centre's."""
+        """(not empty, not full) of cells whose centres project to ``h`` (3, m) in view v, every
+        pixel they sample within ``rad / (depth - dz)`` (``rad`` (2, 1): along u and v) of the
+        centre's. The window's foreground count from the summed-area table: 0 is empty, its
+        area is full."""
         c = h[:2] / h[2]
-        r = h[2]
-        r -= dz
+        r = h[2] - dz
         r = rad / r
-        q = np.empty((4, r.shape[1]))
-        np.subtract(c, r, out=q[0::2])
-        np.add(c, r, out=q[1::2])
+        q = np.empty((2, 2, r.shape[1]))  # ends (lo, hi) x axes (x, y)
+        np.subtract(c, r, out=q[0])
+        np.add(c, r, out=q[1])
         q += self.w_off[v]
-        fg, area = self._windows(q, self.w_lo[v], self.w_hi[v])
-        return fg == 0, fg == area
+        np.clip(q, self.w_lo[v], self.w_hi[v], out=q)
+        qi = q.astype(self.itype)
+        t = self.sat.take((qi[:, 1] * self.sat_stride[v])[:, None, :] + qi[None, :, 0], mode="clip")  # (y end, x end, m)
+        fg = t[1, 1] - t[0, 1] - t[1, 0] + t[0, 0]
+        d = qi[1] - qi[0]
+        return fg != 0, fg != d[0] * d[1]
 
 
 class _FootprintTest:

@@ -200,8 +200,8 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
     return times
 
 
-def bench_series(args, key, settings, cams_masks, rows, path):
-    """Hull time against views or image size at the given resolutions (octree, sweep, Open3D at 128)."""
+def bench_series(args, key, settings, cams_masks, rows, path, peer=True):
+    """Hull time against views or image size at the given resolutions (octree, sweep; Open3D at 128)."""
     out = {}
     print(f"\nhull against {key} (cubic 2 m box):")
     for setting, (cams, masks) in zip(settings, cams_masks):
@@ -211,7 +211,7 @@ def bench_series(args, key, settings, cams_masks, rows, path):
         o3d_images = [o3d.geometry.Image(np.ascontiguousarray(m.astype(np.float32))) for m in masks]
         ms = methods(cams, masks, o3d_images)
         for n in args.series_sizes:
-            for name in ("octree", "cpu_sweep") + (("open3d_carve",) if n <= 128 else ()):
+            for name in ("octree", "cpu_sweep") + (("open3d_carve",) if peer and n <= 128 else ()):
                 t = measure(lambda: ms[name][1](cube(n)), args.budget, args.max_repeats, args.slow, memory=(name == "octree"))
                 out.setdefault((name, n), {})[setting] = t.median_s
                 mem = f", {t.peak_mib:.0f} MiB" if np.isfinite(t.peak_mib) else ""
@@ -389,7 +389,7 @@ def main():
         views_t = bench_series(args, "views", args.views, sets, [], out / "hull_views.csv")
         sizes = [tuple(int(x) for x in s.split("x")) for s in args.images]
         sets = [(cams, masks) if (w, h) == (cams[0].width, cams[0].height) else render(8, w, h)[1:] for w, h in sizes]
-        images_t = bench_series(args, "image size", [w * h for w, h in sizes], sets, [], out / "hull_images.csv")
+        images_t = bench_series(args, "image size", [w * h for w, h in sizes], sets, [], out / "hull_images.csv", peer=False)
         for title, series in (("views", views_t), ("image pixels", images_t)):
             print(f"growth exponent in {title}:")
             for (name, n), by_x in sorted(series.items()):
