@@ -98,23 +98,28 @@ def cube(n: int) -> hull.Grid:
 
 
 def numpy_projection(cams, masks, grid: hull.Grid, chunk: int = 1 << 21) -> np.ndarray:
-    """Peer: project every voxel centre into every view (nearest pixel), plain NumPy."""
+    """Peer: project every voxel centre into every view (nearest pixel), plain NumPy.
+
+    Elementwise (``u = P0 . X / P2 . X``), no BLAS: with ``Camera.project``'s matrix product
+    OpenBLAS's spinning threads made this peer take 10 to 74 s at 256^3 on the shared machine.
+    """
     xs, ys, zs = (grid.centers(a) for a in range(3))
-    n = np.prod(grid.shape)
+    n = int(np.prod(grid.shape))
     out = np.empty(n, bool)
-    ii = np.arange(n)
     for s in range(0, n, chunk):
-        idx = ii[s:s + chunk]
+        idx = np.arange(s, min(n, s + chunk))
         i, r = np.divmod(idx, grid.shape[1] * grid.shape[2])
         j, k = np.divmod(r, grid.shape[2])
-        X = np.stack([xs[i], ys[j], zs[k]], axis=1)
+        x, y, z = xs[i], ys[j], zs[k]
         inside = np.ones(len(idx), bool)
         for c, m in zip(cams, masks):
-            uv, _ = c.project(X)
-            p = np.floor(uv + 0.5).astype(np.int64)
-            ok = (p[:, 0] >= 0) & (p[:, 1] >= 0) & (p[:, 0] < c.width) & (p[:, 1] < c.height)
+            P = c.P
+            w = P[2, 0] * x + P[2, 1] * y + P[2, 2] * z + P[2, 3]
+            u = np.floor((P[0, 0] * x + P[0, 1] * y + P[0, 2] * z + P[0, 3]) / w + 0.5).astype(np.int64)
+            v = np.floor((P[1, 0] * x + P[1, 1] * y + P[1, 2] * z + P[1, 3]) / w + 0.5).astype(np.int64)
+            ok = (u >= 0) & (v >= 0) & (u < c.width) & (v < c.height)
             hit = np.zeros(len(idx), bool)
-            hit[ok] = m[p[ok, 1], p[ok, 0]]
+            hit[ok] = m[v[ok], u[ok]]
             inside &= hit
         out[s:s + chunk] = inside
     return out.reshape(grid.shape)
@@ -291,40 +296,45 @@ def plot(times, views_t, images_t, args, path: Path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
-    fig, axes = plt.subplots(1, 3, figsize=(17, 5.2))
-    ax = axes[0]
     names = {"octree": "octree", "cpu_sweep": "CPU plane sweep", "gl_sweep": "moderngl sweep",
              "octree_conservative": "octree, footprint", "conservative": "footprint sweep",
              "numpy_projection": "NumPy projection", "open3d_carve": "Open3D carve",
              "stage_octree": "stage (box + octree + fill)", "stage_cpu": "stage (box + sweep + fill)"}
+    colours = dict(zip(names, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    fig, axes = plt.subplots(1, 3, figsize=(17, 5.2))
+    ax = axes[0]
     for name, by_n in times.items():
         ns = sorted(by_n)
         ts = [by_n[n] for n in ns]
-        span = f"{ns[0]}..{ns[-1]}"
         style = "-o" if name in ("octree", "cpu_sweep", "stage_octree") else "--."
-        ax.loglog(ns, np.array(ts) * 1000, style, label=f"{names[name]}: N^{exponent(ns, ts):.2f} ({span})")
+        ax.loglog(ns, np.array(ts) * 1000, style, color=colours[name],
+                  label=f"{names[name]}: N^{exponent(ns, ts):.2f} ({ns[0]}..{ns[-1]})")
     ax.set_xlabel("voxels along a side N (cubic 2 m box)")
-    ax.set_ylabel("time (ms)")
-    ax.set_title(f"hull against resolution, 8 views of 256x512")
+    ax.set_title("hull against resolution, 8 views of 256x512")
     ax.set_xticks(args.sizes, [str(n) for n in args.sizes])
     ax.legend(fontsize=7.5)
-    ax.grid(True, which="both", alpha=0.3)
     for ax, series, xlabel, title in ((axes[1], views_t, "views", "against views, 256x512"),
                                       (axes[2], images_t, "megapixels per image", "against image size, 8 views")):
-        for (name, n), by_x in sorted(series.items()):
+        for (name, n), by_x in sorted(series.items(), key=lambda kv: (kv[0][1], kv[0][0])):
             xs = sorted(by_x)
             ts = [by_x[x] for x in xs]
             xv = np.array(xs, float) if xlabel == "views" else np.array(xs, float) / 1e6
-            ax.loglog(xv, np.array(ts) * 1000, "-o" if name == "octree" else "--.",
+            ax.loglog(xv, np.array(ts) * 1000, "-o" if n <= 128 else "--s", color=colours[name],
                       label=f"{names[name]} {n}^3: x^{exponent(xv, ts):.2f}")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("time (ms)")
         ax.set_title(f"hull {title}")
         if xlabel == "views":
             ax.set_xticks(args.views, [str(v) for v in args.views])
+        elif series:
+            ticks = sorted({x / 1e6 for by_x in series.values() for x in by_x})
+            ax.set_xticks(ticks, [f"{t:.2g}" for t in ticks])
         if series:
             ax.legend(fontsize=7.5)
+    for ax in axes:
+        ax.set_ylabel("time (ms)")
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
