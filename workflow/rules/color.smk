@@ -12,7 +12,7 @@ rule color:
         info=f"{run_dir()}/color.json",
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
     log:
         f"{RESULTS}/logs/color/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -34,7 +34,7 @@ rule export:
         glb=f"{run_dir()}/avatar.glb",
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
     log:
         f"{RESULTS}/logs/export/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:

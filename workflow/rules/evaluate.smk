@@ -22,7 +22,7 @@ rule evaluate:
             labels={"views": "{views}", "resolution": "{resolution}"},
         ),
     params:
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
         heldout=lambda wc: f"--heldout {RESULTS}/datasets/{wc.dataset}_heldout" if "spec" in DATASETS[wc.dataset] else "",
     log:
         f"{RESULTS}/logs/evaluate/{{dataset}}_v{{views}}_r{{resolution}}.log",

@@ -9,7 +9,7 @@ rule segment:
         masks=directory(f"{RESULTS}/{{dataset}}/silhouettes/masks"),
         info=f"{RESULTS}/{{dataset}}/silhouettes/segment.json",
     params:
-        out=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
+        out=f"{RESULTS}/{{dataset}}/silhouettes",
         threshold=SEGMENT_THRESHOLD,
     log:
         f"{RESULTS}/logs/segment/{{dataset}}.log",
@@ -31,7 +31,7 @@ rule calibrate:
         cameras=f"{RESULTS}/{{dataset}}/silhouettes/cameras.json",
         info=f"{RESULTS}/{{dataset}}/silhouettes/calibration.json",
     params:
-        out=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
+        out=f"{RESULTS}/{{dataset}}/silhouettes",
     log:
         f"{RESULTS}/logs/calibrate/{{dataset}}.log",
     benchmark:
@@ -56,8 +56,8 @@ rule visual_hull:
         timings=f"{run_dir()}/timings.json",
     params:
         guard=guard_prefix,
-        silhouettes=lambda wc: f"{RESULTS}/{wc.dataset}/silhouettes",
-        out=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        silhouettes=f"{RESULTS}/{{dataset}}/silhouettes",
+        out=run_dir(),
         flags=hull_flags,
     log:
         f"{RESULTS}/logs/visual_hull/{{dataset}}_v{{views}}_r{{resolution}}.log",

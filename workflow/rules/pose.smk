@@ -9,7 +9,7 @@ rule slice_moments:
         slices=f"{run_dir()}/slices.json",
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
     log:
         f"{RESULTS}/logs/slice_moments/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -30,7 +30,7 @@ rule fit_skeleton:
         skeleton=f"{run_dir()}/skeleton.json",
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
     log:
         f"{RESULTS}/logs/fit_skeleton/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -64,8 +64,8 @@ rule pose_figures:
         ),
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
-        title=lambda wc: f"{wc.dataset}, {wc.views} views, {wc.resolution}^3",
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
+        title="{dataset}, {views} views, {resolution}^3",
     log:
         f"{RESULTS}/logs/pose_figures/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:

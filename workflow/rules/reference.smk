@@ -10,7 +10,7 @@ rule align_reference:
         info=f"{run_dir()}/aligned.json",
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
         flags=REFERENCE_FLAGS,
     log:
         f"{RESULTS}/logs/align_reference/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -32,7 +32,7 @@ rule render_reference:
         views=directory(f"{run_dir()}/reference"),
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
     log:
         f"{RESULTS}/logs/render_reference/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -59,8 +59,8 @@ rule reference_figure:
         ),
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
-        title=lambda wc: f"{wc.dataset}: subject and aligned reference, {wc.views} views, {wc.resolution}^3",
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
+        title="{dataset}: subject and aligned reference, {views} views, {resolution}^3",
     log:
         f"{RESULTS}/logs/reference_figure/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:

@@ -11,7 +11,7 @@ rule divide_parts:
         parts=directory(f"{run_dir()}/parts"),
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
     log:
         f"{RESULTS}/logs/divide_parts/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -35,7 +35,7 @@ rule displace:
         info=f"{run_dir()}/avatar_paper.json",
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
     log:
         f"{RESULTS}/logs/displace/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
@@ -62,7 +62,7 @@ rule fit_body:
         choice=f"{run_dir()}/avatar_shape.json",
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
         method=config.get("reshape", {}).get("method", "fit"),
     log:
         f"{RESULTS}/logs/fit_body/{{dataset}}_v{{views}}_r{{resolution}}.log",
@@ -91,8 +91,8 @@ rule avatar_figures:
                       category="Avatar", subcategory="{dataset}", labels={"figure": "avatar", "views": "{views}", "resolution": "{resolution}"}),
     params:
         guard=guard_prefix,
-        run=lambda wc: run_dir(wc.dataset, wc.views, wc.resolution),
-        title=lambda wc: f"{wc.dataset}, {wc.views} views, {wc.resolution}^3",
+        run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
+        title="{dataset}, {views} views, {resolution}^3",
     log:
         f"{RESULTS}/logs/avatar_figures/{{dataset}}_v{{views}}_r{{resolution}}.log",
     benchmark:
