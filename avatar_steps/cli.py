@@ -1058,7 +1058,9 @@ def _info(msg: str) -> None:
 def _add_hull_args(p):
     p.add_argument("--resolution", type=int, default=128, help="voxels along the box's longest side (8..1024)")
     p.add_argument("--views", type=int, default=None, help="use K views taken evenly (default: all)")
-    p.add_argument("--backend", choices=["cpu", "gl"], default="cpu", help="plane-sweep backend")
+    p.add_argument("--backend", choices=["octree", "cpu", "gl"], default="octree",
+                   help="hull carving: coarse-to-fine octree (default; the plane sweep's voxels), the paper's plane "
+                        "sweep on the CPU (OpenCV) or through moderngl")
     p.add_argument("--conservative", action="store_true", help="test whole voxel footprints (hull contains the subject)")
     p.add_argument("--margin", type=int, default=0,
                    help="grow the silhouettes by N pixels before carving (for a rough calibration)")

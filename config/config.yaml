@@ -8,7 +8,7 @@ datasets:
 views: [8, 4]          # view counts, taken evenly from each dataset's views
 resolutions: [64, 128] # voxels along the longest side of the silhouettes' box
 hull:
-  backend: cpu         # cpu (OpenCV plane sweep) or gl (moderngl plane sweep)
+  backend: octree      # octree (coarse to fine, the sweep's voxels), cpu (OpenCV plane sweep), gl (moderngl)
   conservative: false  # true: whole-footprint test; the hull contains the subject
 segment:
   threshold: 12.0      # colour difference (CIELAB units, lightness half-weighted)

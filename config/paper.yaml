@@ -7,7 +7,7 @@ datasets:
   - {name: miki, spec: datasets_synthetic/miki.yaml, views: [4], resolutions: [128], margin_px: 1}
 views: [8]
 resolutions: [64]
-hull: {backend: cpu, conservative: false}
+hull: {backend: octree, conservative: false}
 segment: {threshold: 12.0}
 reference: {shape: null, faces: null}
 results: results

@@ -79,7 +79,7 @@ def hull_flags(wildcards):
 
 
 HULL = config.get("hull", {})
-HULL_FLAGS = f"--backend {HULL.get('backend', 'cpu')}" + (" --conservative" if HULL.get("conservative") else "")
+HULL_FLAGS = f"--backend {HULL.get('backend', 'octree')}" + (" --conservative" if HULL.get("conservative") else "")
 SEGMENT_THRESHOLD = config.get("segment", {}).get("threshold", 12.0)
 
 REFERENCE = config.get("reference", {})

@@ -50,7 +50,7 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      backend: {enum: [cpu, gl], default: cpu}
+      backend: {enum: [octree, cpu, gl], default: octree}
       conservative: {type: boolean, default: false}
       margin_px: {type: integer, minimum: 0, maximum: 20, default: 0}
   segment:
