@@ -118,7 +118,7 @@ def test_bad_spec(name, edit, needles, tmp_path):
 
 
 def test_population_member_out_of_range(tmp_path):
-    rc, _, err = run_cli("render", REPO / "datasets_synthetic" / "population.yaml", tmp_path / "o", "--member", "99")
+    rc, _, err = run_cli("render", REPO / "datasets_synthetic" / "population.yaml", tmp_path / "o", "--member", "100")
     _one_line(rc, err, ["population.yaml", "population.count", "member"])
 
 
