@@ -550,9 +550,9 @@ def cmd_fit(args) -> None:
     """avatar_fit.ply (the body model fitted to the silhouettes, then refined), fit.json, and
     avatar_shape.ply/.json: the avatar's shape by --method (fit, or the paper's better one)."""
     run = Path(args.run)
+    info = read_start(run)
     cams = io.read_cameras(run / "cameras.json")
     masks = [io.read_mask(run / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
-    info = read_start(run)
     _, _, parts = _read_aligned(run)
     occ, origin, vs = io.read_hull(run / "hull.npz")
     ref = _reference_of(info)

@@ -159,6 +159,10 @@ def test_stage_inputs(tmp_path):
     (run / "cameras.json").write_text(json.dumps({"views": []}))
     rc, _, err = run_cli("render-reference", run)
     _one_line(rc, err, ["aligned.ply", "finite"])
+    (run / "aligned.json").write_text(json.dumps({"shape": [0.5] * 6, "body_pose": [[0, 0, 0]] * 3, "scale": 1.0,
+                                                  "rotation": np.eye(3).tolist(), "translation": [0, 0, 0]}))
+    rc, _, err = run_cli("fit", run)
+    _one_line(rc, err, ["aligned.json", "body_pose", "(64, 3)"])
     (run / "x.glb").write_bytes(b"glTF nonsense")
     rc, _, err = run_cli("animate", run / "x.glb", run / "o.png")
     _one_line(rc, err, ["x.glb"])
