@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from avatar_steps.cameras import Camera
+from avatar_steps.reference import silhouette_iou
 
 # ---------------------------------------------------------------- thresholds
 #: Resolution of the check's hulls: 128^3 (1.2-1.5 cm voxels on a standing person). The undamaged
@@ -174,12 +175,6 @@ def _share(region: np.ndarray, mask: np.ndarray) -> float:
     return float(region.sum() / max(int(mask.sum()), 1))
 
 
-def _iou(a, b) -> float:
-    from avatar_steps.reference import silhouette_iou
-
-    return silhouette_iou(a, b)
-
-
 def _hull_centre(h):
     if h is None or not h.occupancy.any():
         return None
@@ -258,7 +253,7 @@ def camera_offset(sil: np.ndarray, mask: np.ndarray, cam: Camera) -> dict:
     from scipy.signal import fftconvolve
 
     S = sil.astype(np.float32)
-    best = (_iou(sil, mask), 0.0, 0.0, 0.0)
+    best = (silhouette_iou(sil, mask), 0.0, 0.0, 0.0)
     before = best[0]
     cx, cy = float(cam.K[0, 2]), float(cam.K[1, 2])
     ns, h, w = S.sum(), S.shape[0], S.shape[1]
@@ -411,7 +406,7 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
     for c, s, m in zip(cameras, sil_all, own):
         miss = _share(_core(m & ~s), m)
         missing.append(miss)
-        views[c.id].update({"hull_iou": _iou(s, m), "uncovered": miss})
+        views[c.id].update({"hull_iou": silhouette_iou(s, m), "uncovered": miss})
     summary["uncovered_max"] = float(max(missing))
     if h_all is not None and h_all.occupancy.any():
         idx = np.argwhere(h_all.occupancy)
@@ -458,7 +453,7 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
             miss_o = [_share(_core(own[j] & ~S[j]), own[j]) for j in others]
             rest.append(float(max(miss_o)))
             views[c.id].update({
-                "loo_iou": _iou(S[i], own[i]),
+                "loo_iou": silhouette_iou(S[i], own[i]),
                 "loo_uncovered": _share(_core(own[i] & ~S[i]), own[i]),
                 "loo_excess": _share(_core(S[i] & ~own[i]), own[i]),
                 "others_uncovered_without": rest[-1]})

@@ -342,10 +342,17 @@ def cmd_align(args) -> None:
     ref = reference.make_reference(shape, faces)
     al = reference.align(ref, skel["joints"], skel.get("height_m"))
     elapsed = time.perf_counter() - t
-    io.write_ply(run / "aligned.ply", al.vertices, al.faces, colors=reference.PART_COLORS[al.parts],
-                 vertex_attributes={"part": al.parts.astype(np.int32)})
-    io.write_json(run / "aligned.json", {**aligned_info(ref, al), "elapsed_s": elapsed})
+    write_aligned(run, al, {**aligned_info(ref, al), "elapsed_s": elapsed})
     _info(f"aligned reference: {len(al.faces)} faces, scale {al.scale:.3f}")
+
+
+def write_aligned(run: Path, al, info: dict) -> None:
+    """aligned.ply (a part label and its colour per vertex) and aligned.json (``info``)."""
+    from avatar_steps.reference import PART_COLORS
+
+    io.write_ply(run / "aligned.ply", al.vertices, al.faces, colors=PART_COLORS[al.parts],
+                 vertex_attributes={"part": al.parts.astype(np.int32)})
+    io.write_json(run / "aligned.json", info)
 
 
 def aligned_info(ref, al) -> dict:
@@ -546,6 +553,15 @@ def fit_stage(cams, masks, info: dict, hull=None, ref=None, iterations: int = 12
     return res, V, F, times, iou
 
 
+def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
+    """avatar_fit.ply (grey, a part label per vertex) and fit.json (the fitted body's parameters)."""
+    io.write_ply(run / "avatar_fit.ply", V, F, colors=np.full((len(V), 3), 200, np.uint8),
+                 vertex_attributes={"part": parts.astype(np.int32)})
+    io.write_json(run / "fit.json", {
+        "method": "fit", "shape": res.shape, "body_pose": res.body_pose, "similarity": res.similarity,
+        "joints": res.joints, "cost": res.cost, "evaluations": res.evaluations, "rms_px": res.rms_px, **extra})
+
+
 def cmd_fit(args) -> None:
     """avatar_fit.ply (the body model fitted to the silhouettes, then refined), fit.json, and
     avatar_shape.ply/.json: the avatar's shape by --method (fit, or the paper's better one)."""
@@ -561,14 +577,8 @@ def cmd_fit(args) -> None:
                                       args.freeform)
     elapsed = time.perf_counter() - t
     require(len(V) == len(parts), run / "aligned.ply", "vertices", f"{len(V)} vertices, as the fitted body")
-    grey = np.full((len(V), 3), 200, np.uint8)
-    attrs = {"part": parts.astype(np.int32)}
-    io.write_ply(run / "avatar_fit.ply", V, F, colors=grey, vertex_attributes=attrs)
-    io.write_json(run / "fit.json", {
-        "method": "fit", "shape": res.shape, "body_pose": res.body_pose, "similarity": res.similarity,
-        "joints": res.joints, "cost": res.cost, "evaluations": res.evaluations, "rms_px": res.rms_px,
-        "silhouette_iou_mean": iou, "iterations": args.iterations, "freeform": args.freeform,
-        "timings_s": times, "elapsed_s": elapsed})
+    write_fit(run, res, V, F, parts, {"silhouette_iou_mean": iou, "iterations": args.iterations,
+                                      "freeform": args.freeform, "timings_s": times, "elapsed_s": elapsed})
     if args.method == "fit":
         source, joints = "avatar_fit.ply", res.joints
     else:
@@ -960,7 +970,7 @@ def run_pipeline(ds: io.Dataset, args, avatar: bool = True) -> Reconstruction:
 def cmd_reconstruct(args) -> None:
     """The whole pipeline in one process: masks, hull, slices, skeleton, aligned reference, the
     avatar (paper's mapping or fit), its colour and glTF, and metrics, into OUT (CONVENTIONS.md)."""
-    from avatar_steps import export, reference
+    from avatar_steps import export
     from avatar_steps import skeleton as skeleton_mod
     from avatar_steps import slicing
 
@@ -978,15 +988,12 @@ def cmd_reconstruct(args) -> None:
     if rec.aligned is not None:
         al = rec.aligned
         attrs = {"part": al.parts.astype(np.int32)}
-        io.write_ply(out / "aligned.ply", al.vertices, al.faces, colors=reference.PART_COLORS[al.parts], vertex_attributes=attrs)
-        io.write_json(out / "aligned.json", rec.aligned_info)
-        grey = np.full((len(al.vertices), 3), 200, np.uint8)
+        write_aligned(out, al, rec.aligned_info)
         if rec.paper is not None:
-            io.write_ply(out / "avatar_paper.ply", rec.paper, al.faces, colors=grey, vertex_attributes=attrs)
+            io.write_ply(out / "avatar_paper.ply", rec.paper, al.faces, colors=np.full((len(al.vertices), 3), 200, np.uint8),
+                         vertex_attributes=attrs)
         if rec.fit is not None:
-            io.write_ply(out / "avatar_fit.ply", rec.fit_vertices, al.faces, colors=grey, vertex_attributes=attrs)
-            io.write_json(out / "fit.json", {"method": "fit", "shape": rec.fit.shape, "joints": rec.fit.joints,
-                                             "rms_px": rec.fit.rms_px, "evaluations": rec.fit.evaluations})
+            write_fit(out, rec.fit, rec.fit_vertices, al.faces, al.parts, {"timings_s": {"fit_body": timings["fit_body"]}})
         io.write_ply(out / "avatar.ply", rec.vertices, al.faces, colors=rec.colors, vertex_attributes=attrs)
         io.write_json(out / "avatar_shape.json", {"method": args.method, "joints": rec.joints})
         export.write_glb(out / "avatar.glb", rec.glb)

@@ -52,7 +52,7 @@ def part_pixels(root, view: str, parts) -> np.ndarray:
     labels = np.asarray(info["labels"], np.int64)
     cam = _true_camera(root, view)
     r = MeshRenderer(V, F, labels=labels)
-    g = r.render(cam, shade=False)
+    g = r.render(cam, shade=False, need=("label",))
     r.release()
     want = [names.index(p) for p in parts]
     return np.isin(g.label, want) & g.mask

@@ -35,6 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from avatar_steps import body as body_mod
 from avatar_steps.cameras import Camera
+from avatar_steps.mapping import _sample, silhouette_fields
 
 # Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
 # skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
@@ -72,29 +73,23 @@ def sample_vertices(vertices: np.ndarray, spacing: float = SAMPLE_SPACING_M) -> 
     return np.sort(first)
 
 
-def outline_samples(mask: np.ndarray, stride: int = OUTLINE_STRIDE):
-    """Outline pixels of a silhouette (u, v) and their outward unit normals (from the distance field)."""
-    import cv2
+def outline_samples(mask: np.ndarray, field, stride: int = OUTLINE_STRIDE):
+    """Outline pixels of a silhouette (u, v) and their outward unit normals.
 
-    from avatar_steps.mapping import signed_distance
+    ``field``: the mask's (signed distance, gx, gy) from :func:`avatar_steps.mapping.silhouette_fields`.
+    """
+    import cv2
 
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return np.zeros((0, 2)), np.zeros((0, 2))
     pts = np.concatenate([c[::stride, 0, :] for c in contours]).astype(np.float64)
-    sdf = signed_distance(mask)
-    gy, gx = np.gradient(sdf)
+    _, gx, gy = field
     p = pts.astype(np.int64)
     n = np.stack([gx[p[:, 1], p[:, 0]], gy[p[:, 1], p[:, 0]]], axis=1).astype(np.float64)
     norm = np.linalg.norm(n, axis=1, keepdims=True)
     ok = norm[:, 0] > 1e-6
     return pts[ok], n[ok] / norm[ok]
-
-
-def _bilinear(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    from avatar_steps.mapping import _sample
-
-    return _sample(img, uv)
 
 
 def _projection_jacobian(cam: Camera, X: np.ndarray):
@@ -114,10 +109,8 @@ def _projection_jacobian(cam: Camera, X: np.ndarray):
 class _Problem:
     """Residuals and Jacobian of the silhouette fit for one set of views."""
 
-    def __init__(self, cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, idx):
+    def __init__(self, cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, idx):
         import cv2
-
-        from avatar_steps.mapping import signed_distance
 
         self.m = body_mod.model()
         names = list(self.m.joint_names)
@@ -130,11 +123,11 @@ class _Problem:
         self.A = scale0 * np.asarray(rotation0, float) @ body_mod.MODEL_TO_WORLD  # model -> world linear part
         self.t0 = np.asarray(translation0, float)
         self.fields = []
-        for mk in masks:
-            d_out = np.maximum(signed_distance(mk), 0.0).astype(np.float32)
+        for mk, fld in zip(masks, fields):
+            d_out = np.maximum(fld[0], 0.0).astype(np.float32)
             gx = cv2.Sobel(d_out, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
             gy = cv2.Sobel(d_out, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
-            q, n = outline_samples(mk)
+            q, n = outline_samples(mk, fld)
             self.fields.append((d_out, gx, gy, q, n))
         self.n_pose = 3 * len(FIT_BONES)
         self.centre = self.model_world(self.x0()[None])[0].mean(0)
@@ -192,9 +185,9 @@ class _Problem:
         for cam, (d_out, gx, gy, q, n) in zip(self.cams, self.fields):
             uv, Jp = _projection_jacobian(cam, V)
             # Body outside the mask: the outside distance at every projected vertex.
-            res.append(_bilinear(d_out, uv))
+            res.append(_sample(d_out, uv))
             if J is not None:
-                gvec = np.stack([_bilinear(gx, uv), _bilinear(gy, uv)], axis=1)
+                gvec = np.stack([_sample(gx, uv), _sample(gy, uv)], axis=1)
                 jac.append(np.einsum("na,nab,nbp->np", gvec, Jp, J))
             # Mask not covered: each outline pixel to its nearest projected vertex, along the normal.
             if len(q):
@@ -216,7 +209,8 @@ class _Problem:
         return r, Jr
 
 
-def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12) -> FitResult:
+def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12,
+             fields=None) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 
     Parameters
@@ -226,11 +220,13 @@ def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0
         ``aligned.json`` gives it (phenotype (6,), body pose (64, 3) local rotation vectors, and the
         placement ``world = scale * rotation @ model_to_world(model) + translation``).
     max_iterations : Levenberg-Marquardt iterations (each one Jacobian).
+    fields : the masks' :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
     """
     m = body_mod.model()
     # Sampled on the template mesh: the same vertices whatever the start.
     idx = sample_vertices(np.asarray(m._assets.template_vertices))
-    prob = _Problem(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, idx)
+    fields = silhouette_fields(masks) if fields is None else fields
+    prob = _Problem(cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, idx)
 
     def evaluate(x, want_jac):
         if want_jac:
@@ -360,7 +356,7 @@ def _trilinear(field: np.ndarray, X: np.ndarray, origin, voxel_size) -> np.ndarr
 
 
 def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int = 3, laplacian: float = 30.0,
-                   deadband_px: float = 0.0, band_px: float = 1.5, max_step_px: float = 2.0) -> np.ndarray:
+                   deadband_px: float = 0.0, band_px: float = 1.5, max_step_px: float = 2.0, fields=None) -> np.ndarray:
     """Free-form refinement of the fitted surface: vertex offsets onto the silhouettes.
 
     Each iteration moves the rendered outline's vertices onto the silhouettes where they
@@ -369,7 +365,8 @@ def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int =
     |L D|^2`` (L the mesh Laplacian, so the offsets are smooth and the fitted detail is kept),
     and pulls any vertex more than one voxel outside the visual hull back onto it.
 
-    ``hull``: (occupancy, origin, voxel_size) or None.
+    ``hull``: (occupancy, origin, voxel_size) or None; ``fields``: the masks'
+    :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
     """
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
@@ -380,7 +377,7 @@ def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int =
     n = len(V)
     L = mesh_laplacian(faces, n)
     LtL = (L.T @ L).tocsc()
-    fields = mapping.silhouette_fields(masks)
+    fields = silhouette_fields(masks) if fields is None else fields
     hd = hull_distance(*hull) if hull is not None else None
     for _ in range(iterations):
         A3, b3 = mapping.outline_moves(V, faces, cameras, fields, band_px, max_step_px, deadband_px)
@@ -421,8 +418,9 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
     (FitResult, vertices (N, 3), faces (F, 3), timings_s dict)
     """
     t = time.perf_counter()
+    fields = silhouette_fields(masks)  # one distance transform per mask, for the fit and the refinement
     res = fit_body(cameras, masks, start["shape"], start["body_pose"], start["scale"], start["rotation"],
-                   start["translation"], max_iterations=iterations)
+                   start["translation"], max_iterations=iterations, fields=fields)
     t_fit = time.perf_counter() - t
     if reference is not None and reference.map_faces is not None:
         V, F = reference.follow(res.vertices), reference.faces
@@ -430,5 +428,5 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
         V, F = res.vertices, body_mod._rig()[2]
     t = time.perf_counter()
     if freeform > 0:
-        V = refine_surface(V, F, cameras, masks, hull, freeform)
+        V = refine_surface(V, F, cameras, masks, hull, freeform, fields=fields)
     return res, V, F, {"fit_body": t_fit, "fit_freeform": time.perf_counter() - t}
