@@ -20,6 +20,7 @@ Frames: world metres, +Y up. ``occupancy[i, j, k]`` is the voxel spanning
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -321,11 +322,14 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     """
     cameras, masks = _undistorted(cameras, masks)
     shape = np.array(grid.shape, np.int64)
-    if not cameras or np.any(shape <= 0) or any(not np.any(m) for m in masks):
+    if not cameras or np.any(shape <= 0):
         return np.zeros(tuple(int(s) for s in shape), bool)
     order = _sweep_order(cameras)
     cameras = [cameras[v] for v in order]
     masks = [masks[v] for v in order]
+    tables = _SilhouetteTables(masks)
+    if tables.empty:
+        return np.zeros(tuple(int(s) for s in shape), bool)
     n_views = len(cameras)
     vs = float(grid.voxel_size)
     origin = np.asarray(grid.origin, np.float64)
@@ -340,7 +344,6 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
 
     P = np.stack([c.P for c in cameras])
     radii, rz1 = _radius_constants(cameras, origin, padded * vs)
-    tables = _SilhouetteTables(masks)
     if conservative:
         footprint = _FootprintTest(cameras, masks, grid, padded)
 
@@ -348,12 +351,15 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     X = np.ones((4, int(np.prod(padded // root))))
     X[:3] = np.indices(tuple(int(p) for p in padded // root)).reshape(3, -1)
     need = np.ones((n_views, X.shape[1]), bool)  # need[v, c]: view v not yet known full for cell c
-    blind = [not np.all(np.isfinite(r)) for r in radii]
+    blind = (~np.all(np.isfinite(radii), axis=1)).tolist()
     s = root
     while True:
         Ms = np.diag([s * vs, s * vs, s * vs, 1.0])
         Ms[:3, 3] = origin + 0.5 * s * vs
-        A = list(P @ Ms)  # per view (3, 4): cell index -> homogeneous pixel of the cell centre
+        A = P @ Ms  # per view (3, 4): cell index -> homogeneous pixel of the cell centre
+        if s > 1:  # ... in crop coordinates for the windows (voxels are rounded as the sweep rounds)
+            A[:, :2] += tables.fold[:, :, None] * A[:, 2:3]
+        A = list(A)
         ext = (0.5 * s if conservative else 0.5 * (s - 1)) * vs  # half-extent of what a cell samples
         with np.errstate(invalid="ignore"):  # inf * 0 for blind views at voxel size: unused
             rads = list(radii[:, :, None] * ext)
@@ -436,6 +442,24 @@ def _radius_constants(cameras, origin, size):
     return radii, np.abs(R[:, 2]).sum(axis=1)
 
 
+_BUFFERS = threading.local()
+
+
+def _reused_buffer(name: str, n: int, dtype) -> np.ndarray:
+    """A flat array of ``n`` values of ``dtype``, kept per thread from one call to the next.
+
+    The octree's tables (a few MB) are written anew by every carve: in fresh memory each
+    4 KiB page costs a fault when first touched (about 600 faults, 15 % of a 128^3 carve
+    here), in reused memory nothing. The contents are not kept, only the memory.
+    """
+    pool = _BUFFERS.__dict__
+    nbytes = max(int(n), 1) * np.dtype(dtype).itemsize
+    buf = pool.get(name)
+    if buf is None or buf.size < nbytes:
+        buf = pool[name] = np.empty(nbytes, np.uint8)
+    return buf[:nbytes].view(dtype)
+
+
 class _SilhouetteTables:
     """Each view's silhouette cropped to its bounding box with a ring of background, and
     the crop's summed-area table, all in two flat buffers: the tables for the windows,
@@ -455,65 +479,74 @@ class _SilhouetteTables:
             m = np.ascontiguousarray(m)
             m8s.append(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
         rects = [cv2.boundingRect(m) for m in m8s]
+        self.empty = any(w == 0 for _, _, w, _ in rects)  # a silhouette without foreground
         rows_c, rows_s, nc, ns = [], [], 0, 0
         for bx, by, bw, bh in rects:
             rows_c.append(-(-nc // (bw + 2)))  # first row of the crop, in rows of its width
             nc = (rows_c[-1] + bh + 2) * (bw + 2)
             rows_s.append(-(-ns // (bw + 3)))
             ns = (rows_s[-1] + bh + 3) * (bw + 3)
-        self.stack = np.zeros(nc, np.uint8)
-        self.sat = np.empty(ns, np.int32)
+        self.stack = _reused_buffer("octree crops", nc, np.uint8)
+        self.sat = _reused_buffer("octree tables", ns, np.int32)
         saved = cv2.getNumThreads()
         cv2.setNumThreads(1)  # small images: OpenCV's worker threads cost more than they give
         try:
             for m, (bx, by, bw, bh), rc, rs in zip(m8s, rects, rows_c, rows_s):
                 crop = self.stack[rc * (bw + 2):(rc + bh + 2) * (bw + 2)].reshape(bh + 2, bw + 2)
-                crop[1:-1, 1:-1] = m[by:by + bh, bx:bx + bw]
+                cv2.copyMakeBorder(m[by:by + bh, bx:bx + bw], 1, 1, 1, 1, cv2.BORDER_CONSTANT, dst=crop, value=0)
                 cv2.integral(crop, self.sat[rs * (bw + 3):(rs + bh + 3) * (bw + 3)].reshape(bh + 3, bw + 3),
                              sdepth=cv2.CV_32S)
         finally:
             cv2.setNumThreads(saved)
         self.itype = np.int32 if ns < 2 ** 31 else np.int64  # indices into the buffers
-        self.sat_stride = [bw + 3 for _, _, bw, _ in rects]
+        # Per view: its crop and table as flat views from their first row, their row lengths,
+        # and where they end (the ring's last column and row, as window bounds).
+        self.crops = [self.stack[rc * (bw + 2):] for (_, _, bw, _), rc in zip(rects, rows_c)]
+        self.sats = [self.sat[rs * (bw + 3):] for (_, _, bw, _), rs in zip(rects, rows_s)]
         self.stride = [bw + 2 for _, _, bw, _ in rects]
-        e = 1e-6  # float slack of the projections
-        # Windows [x0, x1) x [y0, y1) in the ringed crop from c -+ R: ends (lo, hi) x axes (x, y).
-        self.w_off, self.w_lo, self.w_hi, self.s_lo, self.s_hi, self.s_off = [], [], [], [], [], []
-        for (x, y, w, h), rc, rs in zip(rects, rows_c, rows_s):
-            self.w_off.append(np.array([[0.5 - e - x + 1, 0.5 - e - y + 1 + rs], [1.5 + e - x + 1, 1.5 + e - y + 1 + rs]])[..., None])
-            self.w_lo.append(np.array([[0.0, rs], [1.0, rs + 1]])[..., None])
-            self.w_hi.append(np.array([[w + 1.0, rs + h + 1], [w + 2.0, rs + h + 2]])[..., None])
-            # Voxel samples: the nearest pixel, clipped to the ring, into the crop.
-            self.s_lo.append(np.array([[x - 1.0], [y - 1.0]]))
-            self.s_hi.append(np.array([[x + w + 0.0], [y + h + 0.0]]))
-            self.s_off.append(np.array([[0.5 - x + 1], [0.5 - y + 1 + rc]]))
+        self.sat_stride = [bw + 3 for _, _, bw, _ in rects]
+        self.last = [(float(bw + 1), float(bh + 1)) for _, _, bw, bh in rects]
+        # Image pixel (u, v) + fold = ringed crop coordinate + 0.5: pixel centres at integers,
+        # ring at crop column and row 0. ``carve_octree`` folds it into the projections.
+        self.fold = np.array([(1.5 - x, 1.5 - y) for x, y, _, _ in rects], np.float64)
+        # Voxel samples: the nearest pixel, clipped to the ring, per view (axes, 1) in image pixels.
+        self.s_lo = np.array([(x - 1, y - 1) for x, y, _, _ in rects], np.float64)[..., None]
+        self.s_hi = np.array([(x + w, y + h) for x, y, w, h in rects], np.float64)[..., None]
+
+    e = 1e-6  # pixels: float slack of the projections, windows grow by it
 
     def sample(self, v, h):
-        """Whether each voxel centre (homogeneous pixels ``h`` (3, m) in view v) hits foreground."""
+        """Whether each voxel centre (homogeneous pixels ``h`` (3, m) in view v, the fold not
+        applied: rounded as the sweep rounds) hits foreground. Off the crop: the ring."""
         with np.errstate(divide="ignore", invalid="ignore"):  # a centre on the camera's plane: off the image
             c = h[:2] / h[2]
             np.clip(c, self.s_lo[v], self.s_hi[v], out=c)
-            c += self.s_off[v]
+            c += self.fold[v][:, None]
             pix = c.astype(self.itype)
-        return self.stack.take(pix[1] * self.stride[v] + pix[0], mode="clip") != 0
+        return self.crops[v].take(pix[1] * self.stride[v] + pix[0], mode="clip") != 0
 
     def classify(self, v, h, rad, dz):
-        """(not empty, not full) of cells whose centres project to ``h`` (3, m) in view v, every
-        pixel they sample within ``rad / (depth - dz)`` (``rad`` (2, 1): along u and v) of the
-        centre's. The window's foreground count from the summed-area table: 0 is empty, its
-        area is full."""
+        """(not empty, not full) of cells whose centres project to ``h`` (3, m) in view v (the
+        fold applied), every pixel they sample within ``rad / (depth - dz)`` (``rad`` (2, 1):
+        along u and v) of the centre's. The window's foreground count from the summed-area
+        table: 0 is empty, its area is full."""
         c = h[:2] / h[2]
         r = h[2] - dz
         r = rad / r
-        q = np.empty((2, 2, r.shape[1]))  # ends (lo, hi) x axes (x, y)
-        np.subtract(c, r, out=q[0])
-        np.add(c, r, out=q[1])
-        q += self.w_off[v]
-        np.clip(q, self.w_lo[v], self.w_hi[v], out=q)
+        r += self.e
+        q = np.empty((2, 2, r.shape[1]))  # axes (x, y) x ends (lo, hi): the window's first and last pixel
+        np.subtract(c, r, out=q[:, 0])
+        np.add(c, r, out=q[:, 1])
+        np.maximum(q, 0.0, out=q)
+        xmax, ymax = self.last[v]
+        np.minimum(q[0], xmax, out=q[0])
+        np.minimum(q[1], ymax, out=q[1])
         qi = q.astype(self.itype)
-        t = self.sat.take((qi[:, 1] * self.sat_stride[v])[:, None, :] + qi[None, :, 0], mode="clip")  # (y end, x end, m)
+        qi[:, 1] += 1  # the window is [first, last + 1) along each axis
+        rows = qi[1] * self.sat_stride[v]
+        t = self.sats[v].take(rows[:, None] + qi[0][None], mode="clip")  # (y end, x end, m)
         fg = t[1, 1] - t[0, 1] - t[1, 0] + t[0, 0]
-        d = qi[1] - qi[0]
+        d = qi[:, 1] - qi[:, 0]
         return fg != 0, fg != d[0] * d[1]
 
 
