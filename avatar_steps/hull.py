@@ -168,9 +168,9 @@ def _sweep_order(cameras) -> list[int]:
     remaining views are warped over a small rectangle. The count is the same
     in any order.
     """
-    axes = np.stack([c.R[2] for c in cameras])
     if len(cameras) < 3:
         return list(range(len(cameras)))
+    axes = np.array([c.R[2] for c in cameras], np.float64)
     side = int(np.argmin(np.abs(axes @ axes[0])))
     return [0, side] + [v for v in range(1, len(cameras)) if v != side]
 
@@ -334,13 +334,15 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     vs = float(grid.voxel_size)
     origin = np.asarray(grid.origin, np.float64)
 
+    nx, ny, nz = (int(n) for n in shape)
     root = 1
-    while np.prod(-(-shape // root)) > _OCTREE_TOP_CELLS:
+    while -(-nx // root) * -(-ny // root) * -(-nz // root) > _OCTREE_TOP_CELLS:
         root *= 2
-    padded = -(-shape // root) * root
-    clipped = bool(np.any(padded != shape))
-    occ = np.zeros(int(np.prod(shape)), bool)  # flat, [x, y, z] order
-    flat_strides = np.array([shape[1] * shape[2], shape[2], 1], np.float64)
+    tops = tuple(-(-n // root) for n in (nx, ny, nz))  # root cells along each axis
+    padded = np.array(tops, np.int64) * root
+    clipped = tuple(padded.tolist()) != (nx, ny, nz)
+    occ = np.zeros(nx * ny * nz, bool)  # flat, [x, y, z] order
+    flat_strides = np.array([ny * nz, nz, 1], np.float64)
 
     P = np.stack([c.P for c in cameras])
     radii, rz1 = _radius_constants(cameras, origin, padded * vs)
@@ -348,8 +350,8 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
         footprint = _FootprintTest(cameras, masks, grid, padded)
 
     # The root cells as homogeneous float indices (i, j, k, 1): children are 2 * X + offset.
-    X = np.ones((4, int(np.prod(padded // root))))
-    X[:3] = np.indices(tuple(int(p) for p in padded // root)).reshape(3, -1)
+    X = np.ones((4, tops[0] * tops[1] * tops[2]))
+    X[:3] = np.indices(tops).reshape(3, -1)
     need = np.ones((n_views, X.shape[1]), bool)  # need[v, c]: view v not yet known full for cell c
     blind = (~np.all(np.isfinite(radii), axis=1)).tolist()
     s = root
@@ -396,13 +398,17 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
             block = ((a[:, None, None] * shape[1] + a[None, :, None]) * shape[2] + a[None, None, :]).ravel()
             occ[(base[:, None] + block[None, :]).ravel()] = True
         split = alive & undecided
-        X = (2.0 * np.compress(split, X, axis=1)[:, :, None] + _CHILDREN[:, None, :]).reshape(4, -1)
-        need = np.repeat(np.compress(split, need, axis=1), 8, axis=1)
+        # Children grouped by their offset (8 runs of the split cells): long inner loops.
+        X = (2.0 * X.compress(split, axis=1)[:, None, :] + _CHILDREN[:, :, None]).reshape(4, -1)
+        parents = need.compress(split, axis=1)
+        need = np.empty((n_views, 8, parents.shape[1]), bool)
+        need[:] = parents[:, None, :]
+        need = need.reshape(n_views, -1)
         s //= 2
         if clipped:
             inside = np.all(X[:3] * s < shape[:, None], axis=0)
             if not inside.all():
-                X, need = np.compress(inside, X, axis=1), np.compress(inside, need, axis=1)
+                X, need = X.compress(inside, axis=1), need.compress(inside, axis=1)
     return occ.reshape(tuple(int(n) for n in shape))
 
 
@@ -411,6 +417,9 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
 _OCTREE_TOP_CELLS = 4096
 # Children of a cell in homogeneous index form: 2 * (i, j, k, 1) + (di, dj, dk, -1).
 _CHILDREN = np.vstack([np.indices((2, 2, 2)).reshape(3, 8), -np.ones((1, 8))])
+
+
+_CUBE_CORNERS = np.indices((2, 2, 2)).reshape(3, 8).T.astype(np.float64)
 
 
 def _radius_constants(cameras, origin, size):
@@ -425,16 +434,16 @@ def _radius_constants(cameras, origin, size):
     ``u = fx a + skew b + cx`` and ``v = fy b + cy``. A view whose camera the box comes
     within 1 mm of (or reaches behind) gets infinite radii: it classifies nothing.
     """
-    corners = origin + np.stack(np.meshgrid(*[[0.0, x] for x in size], indexing="ij"), -1).reshape(-1, 3)
-    R = np.stack([c.R for c in cameras])
-    xc = np.einsum("vij,nj->vni", R, corners) + np.stack([c.t for c in cameras])[:, None]
+    corners = origin + np.asarray(size, np.float64) * _CUBE_CORNERS
+    R = np.array([c.R for c in cameras], np.float64)
+    xc = corners @ R.transpose(0, 2, 1) + np.array([c.t for c in cameras], np.float64)[:, None]  # (V, 8, 3)
     z = xc[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         ab = xc[..., :2] / z[..., None]                                      # (V, 8, 2)
     ext = np.stack([ab.min(axis=1), ab.max(axis=1)], axis=1)                 # (V, 2 ends, 2 axes)
     # |R[axis] - a R[2]|_1 at both ends of a's range, the larger one.
     norms = np.abs(R[:, None, :2, :] - ext[..., None] * R[:, None, None, 2, :]).sum(axis=3).max(axis=1)  # (V, 2)
-    K = np.stack([c.K for c in cameras])
+    K = np.array([c.K for c in cameras], np.float64)
     ku = np.abs(K[:, 0, 0]) * norms[:, 0] + np.abs(K[:, 0, 1]) * norms[:, 1]
     kv = np.abs(K[:, 1, 1]) * norms[:, 1]
     radii = np.stack([ku, kv], axis=1) * (1.0 + 1e-9)
