@@ -286,7 +286,9 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     are classified view by view (views in ``_sweep_order``): *empty* when in that
     view no voxel of the cell can be foreground (the cell is dropped at once, no
     later view looks at it), *full* when every voxel of it is foreground (that view
-    is not tested again for the cell's descendants), otherwise *undecided*. A cell
+    is not tested again for the cell's descendants), otherwise *undecided*. The root
+    cells are classified by the first two views only (``_ROOT_VIEWS``): a view that
+    skips a level leaves the cell undecided for it, so its children are tested. A cell
     full in every view is in; the undecided ones split into their 8 children. At
     voxel size the test is the sweep's own, so the result is the same hull:
 
@@ -368,7 +370,7 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
         dzs = (rz1 * ext).tolist()
         alive = np.ones(X.shape[1], bool)
         for v in range(n_views):
-            if s > 1 and blind[v]:
+            if s > 1 and (blind[v] or (s == root and v >= _ROOT_VIEWS)):
                 continue
             idx = (need[v] & alive).nonzero()[0] if v else need[v].nonzero()[0]
             if idx.size == 0:
@@ -415,6 +417,10 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
 # Root cell size of the octree: the smallest power of two that leaves at most this many
 # root cells (fewer, larger ones cost levels; more cost tests the root would have saved).
 _OCTREE_TOP_CELLS = 4096
+# Views that classify the root cells: the sweep order's first two (near-orthogonal) drop
+# most of the root, which is mostly empty space; each further view would spend a whole call
+# on the few hundred cells left, and tests their children at the next level instead.
+_ROOT_VIEWS = 2
 # Children of a cell in homogeneous index form: 2 * (i, j, k, 1) + (di, dj, dk, -1).
 _CHILDREN = np.vstack([np.indices((2, 2, 2)).reshape(3, 8), -np.ones((1, 8))])
 
