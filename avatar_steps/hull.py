@@ -347,7 +347,9 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     flat_strides = np.array([ny * nz, nz, 1], np.float64)
 
     P = np.stack([c.P for c in cameras])
-    radii, rz1 = _radius_constants(cameras, origin, padded * vs)
+    radii, rz1, zmax = _radius_constants(cameras, origin, padded * vs)
+    # The windows' float slack: e pixels at any depth up to zmax, folded into the radii.
+    slack = (_SilhouetteTables.e * zmax)[:, None, None]
     if conservative:
         footprint = _FootprintTest(cameras, masks, grid, padded)
 
@@ -366,7 +368,7 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
         A = list(A)
         ext = (0.5 * s if conservative else 0.5 * (s - 1)) * vs  # half-extent of what a cell samples
         with np.errstate(invalid="ignore"):  # inf * 0 for blind views at voxel size: unused
-            rads = list(radii[:, :, None] * ext)
+            rads = list(radii[:, :, None] * ext + slack)
         dzs = (rz1 * ext).tolist()
         alive = np.ones(X.shape[1], bool)
         for v in range(n_views):
@@ -430,7 +432,8 @@ _CUBE_CORNERS = np.indices((2, 2, 2)).reshape(3, 8).T.astype(np.float64)
 
 def _radius_constants(cameras, origin, size):
     """Per view, the pixel radii (along u and v) of a cube of half-extent 1 around a point
-    of the box ``origin + [0, size]``, times its least depth, and ``|R[2]|_1``.
+    of the box ``origin + [0, size]``, times its least depth, ``|R[2]|_1``, and the box's
+    greatest depth.
 
     For a point of the cube, ``x_cam`` moves by ``R @ d`` with ``|d|_inf <= 1``, so the
     normalised coordinate ``a = x / z`` moves by ``(R[0] - a_c R[2]) . d / z``, at most
@@ -454,7 +457,7 @@ def _radius_constants(cameras, origin, size):
     kv = np.abs(K[:, 1, 1]) * norms[:, 1]
     radii = np.stack([ku, kv], axis=1) * (1.0 + 1e-9)
     radii[~np.all(z > 1e-3, axis=1)] = np.inf
-    return radii, np.abs(R[:, 2]).sum(axis=1)
+    return radii, np.abs(R[:, 2]).sum(axis=1), z.max(axis=1)
 
 
 _BUFFERS = threading.local()
@@ -528,7 +531,7 @@ class _SilhouetteTables:
         self.s_lo = np.array([(x - 1, y - 1) for x, y, _, _ in rects], np.float64)[..., None]
         self.s_hi = np.array([(x + w, y + h) for x, y, w, h in rects], np.float64)[..., None]
 
-    e = 1e-6  # pixels: float slack of the projections, windows grow by it
+    e = 1e-6  # pixels: float slack of the projections, windows grow by it (``carve_octree``)
 
     def sample(self, v, h):
         """Whether each voxel centre (homogeneous pixels ``h`` (3, m) in view v, the fold not
@@ -543,12 +546,11 @@ class _SilhouetteTables:
     def classify(self, v, h, rad, dz):
         """(not empty, not full) of cells whose centres project to ``h`` (3, m) in view v (the
         fold applied), every pixel they sample within ``rad / (depth - dz)`` (``rad`` (2, 1):
-        along u and v) of the centre's. The window's foreground count from the summed-area
-        table: 0 is empty, its area is full."""
+        along u and v, the float slack included) of the centre's. The window's foreground
+        count from the summed-area table: 0 is empty, its area is full."""
         c = h[:2] / h[2]
         r = h[2] - dz
         r = rad / r
-        r += self.e
         q = np.empty((2, 2, r.shape[1]))  # axes (x, y) x ends (lo, hi): the window's first and last pixel
         np.subtract(c, r, out=q[:, 0])
         np.add(c, r, out=q[:, 1])
