@@ -9,7 +9,9 @@ fast ones: the machine is shared and noisy); a method whose warm-up alone takes 
 over one more run: Python and NumPy allocations (OpenCV returns NumPy arrays), not the C++ heaps
 of Open3D or the GL driver. Open3D's own (C++) allocations are not traced. Peers are printed as ratios to the octree. Above
 256^3, peers that would take more than about 10 s a run (8 x their time at the size before) are
-skipped, and the output says so.
+skipped, and the output says so. The ratio to Open3D that the targets quote is measured once
+more with the two run in turns (one Open3D run, then 5 octree runs of warm-up and 40 timed, 9 times), so that the drift
+of a shared machine between the two medians cannot tip it.
 
 Then the later stages as before: pose (slicing, skeleton) at 128^3, one view of the aligned
 reference, divide and displace, silhouette refinement, colour.
@@ -56,7 +58,7 @@ def measure(fn, budget_s: float, max_repeats: int, slow_s: float, memory: bool =
     warm = time.perf_counter() - t
     if warm > slow_s:
         return Timing(warm, 1, float("nan"), result, "1 run")
-    n = int(np.clip(budget_s / max(warm, 1e-6), 3, max_repeats))
+    n = int(np.clip(budget_s / max(warm, 1e-6), min(5, max_repeats), max_repeats))
     ts = []
     for _ in range(n):
         t = time.perf_counter()
@@ -203,6 +205,32 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
         if "numpy_projection" in res:
             print(f"  octree vs NumPy projection: agreement {float((occ == res['numpy_projection'].result).mean()):.7f}")
     return times
+
+
+def interleaved_ratio(cams, masks, o3d_images, n: int = 128, rounds: int = 9, warm: int = 5, batch: int = 40):
+    """Open3D's carve against the octree's, run in turns: one Open3D run, then ``warm`` untimed
+    and ``batch`` timed octree runs, ``rounds`` times, so that both meet the same phases of a
+    shared machine, which drift over seconds. (Right after Open3D's run the first few octree
+    runs are up to 1.7 times slower here: caches and the core's state are Open3D's; that is the
+    warm-up.) Returns the two medians and the per-round ratios."""
+    grid = cube(n)
+    o3d_t, oct_t, ratios = [], [], []
+    for _ in range(rounds + 1):  # the first round is the warm-up of both
+        t = time.perf_counter()
+        open3d_carve(cams, grid, o3d_images)
+        t_o3d = time.perf_counter() - t
+        for _ in range(warm):
+            hull.carve_octree(cams, masks, grid)
+        ts = []
+        for _ in range(batch):
+            t = time.perf_counter()
+            hull.carve_octree(cams, masks, grid)
+            ts.append(time.perf_counter() - t)
+        o3d_t.append(t_o3d)
+        oct_t.append(ts)
+        ratios.append(t_o3d / float(np.median(ts)))
+    o3d_t, oct_t, ratios = o3d_t[1:], np.concatenate(oct_t[1:]), np.array(ratios[1:])
+    return float(np.median(o3d_t)), float(np.median(oct_t)), ratios
 
 
 def bench_series(args, key, settings, cams_masks, rows, path, peer=True):
@@ -358,8 +386,9 @@ def main():
     ap.add_argument("--views", type=int, nargs="+", default=[4, 8, 16])
     ap.add_argument("--images", nargs="+", default=["256x512", "512x1024", "1024x2048"])
     ap.add_argument("--series-sizes", type=int, nargs="+", default=[128, 512])
-    ap.add_argument("--budget", type=float, default=1.0, help="seconds of timed runs per figure (3..max repeats)")
-    ap.add_argument("--max-repeats", type=int, default=41)
+    ap.add_argument("--budget", type=float, default=1.0, help="seconds of timed runs per figure (5..max repeats)")
+    ap.add_argument("--max-repeats", type=int, default=201,
+                    help="at most this many timed runs (at least 5): the fast methods' medians steady on a shared machine")
     ap.add_argument("--slow", type=float, default=3.0, help="a warm-up longer than this is the only run")
     ap.add_argument("--stage-repeats", type=int, default=7)
     ap.add_argument("--quick", action="store_true", help="64 and 128 only, few repeats, no series, no stages")
@@ -387,7 +416,16 @@ def main():
         o, t = times["octree"], times
         line = f"\ntargets: octree at 128^3 {o[128] * 1000:.2f} ms (under 5 ms)"
         if "open3d_carve" in t and 128 in t["open3d_carve"]:
-            line += f", {t['open3d_carve'][128] / o[128]:.0f} x faster than Open3D (at least 150 x)"
+            o3d_s, oct_s, ratios = interleaved_ratio(cams, masks, o3d_images)
+            print(f"\nOpen3D and the octree in turns at 128^3 (9 rounds of 1 Open3D run, 5 + 40 octree runs): "
+                  f"Open3D {o3d_s * 1000:.1f} ms, octree {oct_s * 1000:.2f} ms, {o3d_s / oct_s:.0f} x "
+                  f"(per round {np.min(ratios):.0f} to {np.max(ratios):.0f} x)")
+            rows.append({"resolution": 128, "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}",
+                         "method": "open3d_over_octree_interleaved", "median_s": o3d_s, "repeats": 9,
+                         "peak_traced_mib": float("nan"), "ratio_to_octree": o3d_s / oct_s})
+            write_csv(out / "hull.csv", rows)
+            line += (f", {o3d_s / oct_s:.0f} x faster than Open3D in turns ({t['open3d_carve'][128] / o[128]:.0f} x "
+                     f"from the medians above; at least 150 x)")
         if 512 in o:
             line += f"; 512^3 {o[512] * 1000:.1f} ms (under 150 ms)"
         ns = sorted(o)
