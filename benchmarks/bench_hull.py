@@ -204,6 +204,16 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
             print(f"  octree footprint test identical to carve_conservative: {same}")
         if "numpy_projection" in res:
             print(f"  octree vs NumPy projection: agreement {float((occ == res['numpy_projection'].result).mean()):.7f}")
+        if n == 128 and "open3d_carve" in res:
+            # In turns, here: after the larger sizes the process's heap is another (the octree
+            # ran about 10 % slower there).
+            o3d_s, oct_s, ratios = args.turns = interleaved_ratio(cams, masks, o3d_images)
+            print(f"  Open3D and the octree in turns (9 rounds of 1 Open3D run, 5 + 40 octree runs): "
+                  f"Open3D {o3d_s * 1000:.1f} ms, octree {oct_s * 1000:.2f} ms, {o3d_s / oct_s:.0f} x "
+                  f"(per round {np.min(ratios):.0f} to {np.max(ratios):.0f} x)")
+            rows.append({"resolution": 128, "views": V, "image": image, "method": "open3d_over_octree_in_turns",
+                         "median_s": o3d_s, "repeats": len(ratios), "peak_traced_mib": float("nan"),
+                         "ratio_to_octree": o3d_s / oct_s})
     return times
 
 
@@ -394,6 +404,7 @@ def main():
     ap.add_argument("--quick", action="store_true", help="64 and 128 only, few repeats, no series, no stages")
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args()
+    args.turns = None
     if args.quick:
         args.sizes, args.budget, args.max_repeats = [64, 128], 0.2, 5
     out = Path(args.out)
@@ -415,15 +426,8 @@ def main():
     if "octree" in times and 128 in times["octree"]:
         o, t = times["octree"], times
         line = f"\ntargets: octree at 128^3 {o[128] * 1000:.2f} ms (under 5 ms)"
-        if "open3d_carve" in t and 128 in t["open3d_carve"]:
-            o3d_s, oct_s, ratios = interleaved_ratio(cams, masks, o3d_images)
-            print(f"\nOpen3D and the octree in turns at 128^3 (9 rounds of 1 Open3D run, 5 + 40 octree runs): "
-                  f"Open3D {o3d_s * 1000:.1f} ms, octree {oct_s * 1000:.2f} ms, {o3d_s / oct_s:.0f} x "
-                  f"(per round {np.min(ratios):.0f} to {np.max(ratios):.0f} x)")
-            rows.append({"resolution": 128, "views": len(cams), "image": f"{cams[0].width}x{cams[0].height}",
-                         "method": "open3d_over_octree_interleaved", "median_s": o3d_s, "repeats": 9,
-                         "peak_traced_mib": float("nan"), "ratio_to_octree": o3d_s / oct_s})
-            write_csv(out / "hull.csv", rows)
+        if args.turns is not None:
+            o3d_s, oct_s, ratios = args.turns
             line += (f", {o3d_s / oct_s:.0f} x faster than Open3D in turns ({t['open3d_carve'][128] / o[128]:.0f} x "
                      f"from the medians above; at least 150 x)")
         if 512 in o:
