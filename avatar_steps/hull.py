@@ -478,6 +478,17 @@ def _reused_buffer(name: str, n: int, dtype) -> np.ndarray:
     return buf[:nbytes].view(dtype)
 
 
+def _foreground_box(m8):
+    """A rectangle (x, y, w, h) holding every foreground pixel of the uint8 mask: its columns to
+    multiples of 8 when the rows are (one test per 8 pixels), else cv2.boundingRect's."""
+    import cv2
+
+    if m8.shape[1] % 8 == 0 and m8.flags.c_contiguous:
+        x, y, w, h = cv2.boundingRect((m8.view(np.uint64) != 0).view(np.uint8))
+        return 8 * x, y, 8 * w, h
+    return cv2.boundingRect(m8)
+
+
 class _SilhouetteTables:
     """Each view's silhouette cropped to its bounding box with a ring of background, and
     the crop's summed-area table, all in two flat buffers: the tables for the windows,
@@ -496,7 +507,7 @@ class _SilhouetteTables:
         for m in masks:
             m = np.ascontiguousarray(m)
             m8s.append(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
-        rects = [cv2.boundingRect(m) for m in m8s]
+        rects = [_foreground_box(m) for m in m8s]
         self.empty = any(w == 0 for _, _, w, _ in rects)  # a silhouette without foreground
         rows_c, rows_s, nc, ns = [], [], 0, 0
         for bx, by, bw, bh in rects:

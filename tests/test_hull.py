@@ -320,3 +320,24 @@ def test_octree_on_random_cameras_and_shapes():
         assert np.array_equal(hull.carve_octree(cams, masks, grid), dense), trial
         ref = hull.carve_conservative(cams, masks, grid) >= len(cams)
         assert np.array_equal(hull.carve_octree(cams, masks, grid, conservative=True), ref), trial
+
+
+def test_foreground_box_holds_every_foreground_pixel():
+    """The octree's crop box: every foreground pixel inside, at most 7 columns wider than the
+    tight box on each side (8-pixel words), the tight box where rows are not whole words."""
+    import cv2
+
+    rng = np.random.default_rng(3)
+    for width in (64, 100, 256, 257):
+        for _ in range(20):
+            m = np.zeros((50, width), np.uint8)
+            x0, y0 = rng.integers(0, width - 1), rng.integers(0, 49)
+            m[y0:rng.integers(y0 + 1, 51), x0:rng.integers(x0 + 1, width + 1)] = rng.random() < 0.5 or 1
+            m[rng.integers(0, 50), rng.integers(0, width)] = 1
+            x, y, w, h = hull._foreground_box(m)
+            tx, ty, tw, th = cv2.boundingRect(m)
+            assert x <= tx and y <= ty and x + w >= tx + tw and y + h >= ty + th
+            assert 0 <= x and x + w <= width and (y, h) == (ty, th)
+            assert tx - x <= 7 and (x + w) - (tx + tw) <= 7
+            if width % 8:
+                assert (x, w) == (tx, tw)
