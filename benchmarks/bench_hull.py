@@ -10,7 +10,7 @@ over one more run: Python and NumPy allocations (OpenCV returns NumPy arrays), n
 of Open3D or the GL driver. Open3D's own (C++) allocations are not traced. Peers are printed as ratios to the octree. Above
 256^3, peers that would take more than about 10 s a run (8 x their time at the size before) are
 skipped, and the output says so. The ratio to Open3D that the targets quote is measured once
-more with the two run in turns (one Open3D run, then 5 octree runs of warm-up and 40 timed, 9 times), so that the drift
+more with the two run in turns (one Open3D run, then 5 octree runs of warm-up and 40 timed, 15 times), so that the drift
 of a shared machine between the two medians cannot tip it.
 
 Then the later stages as before: pose (slicing, skeleton) at 128^3, one view of the aligned
@@ -208,7 +208,7 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
             # In turns, here: after the larger sizes the process's heap is another (the octree
             # ran about 10 % slower there).
             o3d_s, oct_s, ratios = args.turns = interleaved_ratio(cams, masks, o3d_images)
-            print(f"  Open3D and the octree in turns (9 rounds of 1 Open3D run, 5 + 40 octree runs): "
+            print(f"  Open3D and the octree in turns (15 rounds of 1 Open3D run, 5 + 40 octree runs): "
                   f"Open3D {o3d_s * 1000:.1f} ms, octree {oct_s * 1000:.2f} ms, {o3d_s / oct_s:.0f} x "
                   f"(per round {np.min(ratios):.0f} to {np.max(ratios):.0f} x)")
             rows.append({"resolution": 128, "views": V, "image": image, "method": "open3d_over_octree_in_turns",
@@ -217,7 +217,7 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
     return times
 
 
-def interleaved_ratio(cams, masks, o3d_images, n: int = 128, rounds: int = 9, warm: int = 5, batch: int = 40):
+def interleaved_ratio(cams, masks, o3d_images, n: int = 128, rounds: int = 15, warm: int = 5, batch: int = 40):
     """Open3D's carve against the octree's, run in turns: one Open3D run, then ``warm`` untimed
     and ``batch`` timed octree runs, ``rounds`` times, so that both meet the same phases of a
     shared machine, which drift over seconds. (Right after Open3D's run the first few octree
