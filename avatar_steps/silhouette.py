@@ -59,12 +59,16 @@ def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: flo
     """
     import cv2
 
-    a = cv2.cvtColor(image, cv2.COLOR_RGB2LAB).astype(np.float32)
-    b = cv2.cvtColor(plate, cv2.COLOR_RGB2LAB).astype(np.float32)
+    a = cv2.cvtColor(image, cv2.COLOR_RGB2LAB)
+    b = cv2.cvtColor(plate, cv2.COLOR_RGB2LAB)
+    # Channel planes (contiguous: several times faster than strided channel arithmetic).
+    dl, da, db = (cv2.subtract(x, y, dtype=cv2.CV_32F) for x, y in zip(cv2.split(a), cv2.split(b)))
     # 8-bit Lab stores L in 0..255 for 0..100; rescale so that all three channels are Lab units.
-    d = a - b
-    d[..., 0] *= (100.0 / 255.0) * np.where(d[..., 0] < 0, lightness_weight, 1.0)
-    return np.sqrt((d * d).sum(axis=2))
+    dl *= (100.0 / 255.0) * np.where(dl < 0, lightness_weight, 1.0)
+    d2 = dl * dl
+    d2 += da * da
+    d2 += db * db
+    return np.sqrt(d2, out=d2)
 
 
 def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = SegmentParams()) -> np.ndarray:
@@ -86,14 +90,19 @@ def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15
     """Keep the largest 8-connected component (and those at least ``keep_fraction`` of it);
     fill holes under ``hole_px`` pixels."""
     import cv2
-    from skimage.morphology import remove_small_holes
 
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     if n <= 1:
         return np.zeros(mask.shape, bool)
-    areas = stats[1:, cv2.CC_STAT_AREA]
-    keep = 1 + np.nonzero(areas >= keep_fraction * areas.max())[0]
-    out = np.isin(lab, keep)
+    areas = stats[:, cv2.CC_STAT_AREA]
+    keep = areas >= keep_fraction * areas[1:].max()
+    keep[0] = False  # label 0: the background
+    out = keep[lab]
     if hole_px > 0:
-        out = remove_small_holes(out, max_size=hole_px)
+        # Holes: 4-connected components of the rest, those touching the frame included (as
+        # skimage's remove_small_holes counts them), filled up to hole_px pixels.
+        n, lab, stats, _ = cv2.connectedComponentsWithStats((~out).view(np.uint8), connectivity=4)
+        small = stats[:, cv2.CC_STAT_AREA] <= hole_px
+        small[0] = False  # label 0: the kept components themselves
+        out |= small[lab]
     return out

@@ -32,6 +32,20 @@ def test_largest_component_kept():
     assert out[10, 10] and not out[41, 41]
 
 
+def test_hole_filling_is_skimages():
+    """clean_mask fills holes as skimage's remove_small_holes does (4-connected background
+    components up to hole_px pixels, frame-touching ones included), on random masks."""
+    from skimage.morphology import remove_small_holes
+
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        m = rng.random((40, 60)) < rng.uniform(0.3, 0.9)
+        for hole_px in (0, 3, 40, 300):
+            got = clean_mask(m, hole_px=hole_px, keep_fraction=0.0)
+            want = m.copy() if hole_px == 0 else remove_small_holes(m, max_size=hole_px)
+            assert np.array_equal(got, want), (trial, hole_px, int((got != want).sum()))
+
+
 def test_given_masks_are_used(tmp_path, wolf):
     import shutil
 
