@@ -346,8 +346,7 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
     occ = np.zeros(nx * ny * nz, bool)  # flat, [x, y, z] order
     flat_strides = np.array([ny * nz, nz, 1], np.float64)
 
-    P = np.stack([c.P for c in cameras])
-    radii, rz1, zmax = _radius_constants(cameras, origin, padded * vs)
+    P, radii, rz1, zmax = _view_constants(cameras, origin, padded * vs)
     # The windows' float slack: e pixels at any depth up to zmax, folded into the radii.
     slack = (_SilhouetteTables.e * zmax)[:, None, None]
     if conservative:
@@ -430,10 +429,20 @@ _CHILDREN = np.vstack([np.indices((2, 2, 2)).reshape(3, 8), -np.ones((1, 8))])
 _CUBE_CORNERS = np.indices((2, 2, 2)).reshape(3, 8).T.astype(np.float64)
 
 
-def _radius_constants(cameras, origin, size):
-    """Per view, the pixel radii (along u and v) of a cube of half-extent 1 around a point
-    of the box ``origin + [0, size]``, times its least depth, ``|R[2]|_1``, and the box's
-    greatest depth.
+def _view_constants(cameras, origin, size):
+    """Per view: the projection ``P`` (V, 3, 4), as ``Camera.P`` computes it, and
+    ``_radius_constants``'s radii, ``|R[2]|_1`` and greatest depth."""
+    K = np.array([c.K for c in cameras], np.float64)
+    R = np.array([c.R for c in cameras], np.float64)
+    t = np.array([c.t for c in cameras], np.float64)
+    P = K @ np.concatenate([R, t[:, :, None]], axis=2)  # bit for bit Camera.P (checked in the tests)
+    return (P,) + _radius_constants(K, R, t, origin, size)
+
+
+def _radius_constants(K, R, t, origin, size):
+    """Per view (stacked intrinsics K, rotations R, translations t), the pixel radii (along u
+    and v) of a cube of half-extent 1 around a point of the box ``origin + [0, size]``, times
+    its least depth, ``|R[2]|_1``, and the box's greatest depth.
 
     For a point of the cube, ``x_cam`` moves by ``R @ d`` with ``|d|_inf <= 1``, so the
     normalised coordinate ``a = x / z`` moves by ``(R[0] - a_c R[2]) . d / z``, at most
@@ -444,15 +453,13 @@ def _radius_constants(cameras, origin, size):
     within 1 mm of (or reaches behind) gets infinite radii: it classifies nothing.
     """
     corners = origin + np.asarray(size, np.float64) * _CUBE_CORNERS
-    R = np.array([c.R for c in cameras], np.float64)
-    xc = corners @ R.transpose(0, 2, 1) + np.array([c.t for c in cameras], np.float64)[:, None]  # (V, 8, 3)
+    xc = corners @ R.transpose(0, 2, 1) + t[:, None]                         # (V, 8, 3)
     z = xc[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         ab = xc[..., :2] / z[..., None]                                      # (V, 8, 2)
     ext = np.stack([ab.min(axis=1), ab.max(axis=1)], axis=1)                 # (V, 2 ends, 2 axes)
     # |R[axis] - a R[2]|_1 at both ends of a's range, the larger one.
     norms = np.abs(R[:, None, :2, :] - ext[..., None] * R[:, None, None, 2, :]).sum(axis=3).max(axis=1)  # (V, 2)
-    K = np.array([c.K for c in cameras], np.float64)
     ku = np.abs(K[:, 0, 0]) * norms[:, 0] + np.abs(K[:, 0, 1]) * norms[:, 1]
     kv = np.abs(K[:, 1, 1]) * norms[:, 1]
     radii = np.stack([ku, kv], axis=1) * (1.0 + 1e-9)

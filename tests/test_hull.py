@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from avatar_steps import evaluate, hull
+from avatar_steps.cameras import Camera
 from avatar_steps.io import select_views
 
 
@@ -341,3 +342,18 @@ def test_foreground_box_holds_every_foreground_pixel():
             assert tx - x <= 7 and (x + w) - (tx + tw) <= 7
             if width % 8:
                 assert (x, w) == (tx, tw)
+
+
+def test_octree_projections_are_the_cameras(wolf_views):
+    """The octree's stacked projections are Camera.P bit for bit (the voxel samples must round
+    as the sweep's and the tests' dense projections do), for wolf's and random cameras."""
+    from scipy.spatial.transform import Rotation
+
+    cams, _, _ = wolf_views
+    rng = np.random.default_rng(11)
+    for k in range(40):
+        K = np.array([[rng.uniform(200, 2000), rng.uniform(-1, 1), rng.uniform(0, 1000)],
+                      [0.0, rng.uniform(200, 2000), rng.uniform(0, 1000)], [0.0, 0.0, 1.0]])
+        cams = cams + [Camera(f"r{k}", 256, 512, K, Rotation.random(random_state=k).as_matrix(), rng.normal(size=3))]
+    P = hull._view_constants(cams, np.zeros(3), np.ones(3))[0]
+    assert all(np.array_equal(p, c.P) for p, c in zip(P, cams))
