@@ -20,6 +20,7 @@ Frames: world metres, +Y up. ``occupancy[i, j, k]`` is the voxel spanning
 
 from __future__ import annotations
 
+import functools
 import threading
 from dataclasses import dataclass
 
@@ -353,8 +354,7 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
         footprint = _FootprintTest(cameras, masks, grid, padded)
 
     # The root cells as homogeneous float indices (i, j, k, 1): children are 2 * X + offset.
-    X = np.ones((4, tops[0] * tops[1] * tops[2]))
-    X[:3] = np.indices(tops).reshape(3, -1)
+    X = _root_cells(tops)
     need = np.ones((n_views, X.shape[1]), bool)  # need[v, c]: view v not yet known full for cell c
     blind = (~np.all(np.isfinite(radii), axis=1)).tolist()
     s = root
@@ -413,6 +413,15 @@ def carve_octree(cameras: list[Camera], masks: list[np.ndarray], grid: Grid, con
             if not inside.all():
                 X, need = X.compress(inside, axis=1), need.compress(inside, axis=1)
     return occ.reshape(tuple(int(n) for n in shape))
+
+
+@functools.lru_cache(maxsize=16)
+def _root_cells(tops: tuple[int, int, int]) -> np.ndarray:
+    """(4, n) homogeneous indices (i, j, k, 1) of the root cells, read-only (shared by calls)."""
+    X = np.ones((4, tops[0] * tops[1] * tops[2]))
+    X[:3] = np.indices(tops).reshape(3, -1)
+    X.flags.writeable = False
+    return X
 
 
 # Root cell size of the octree: the smallest power of two that leaves at most this many
