@@ -506,14 +506,14 @@ def _foreground_box(m8):
 
 
 class _SilhouetteTables:
-    """Each view's silhouette cropped to its bounding box with a ring of background, and
-    the crop's summed-area table, all in two flat buffers: the tables for the windows,
-    the crops for the voxel samples.
+    """Each view's summed-area table of its silhouette's box (``_foreground_box``) with a
+    ring of background, for the windows, and what its voxel samples read.
 
-    Outside its bounding box a silhouette has no foreground, so a window clipped to the
-    ringed box has the same foreground count, and one reaching past the box holds a ring
-    pixel, hence is never all foreground. Each view's block starts at a whole row of its
-    own width, so its offset is a row offset folded into the y bounds.
+    Outside the box a silhouette has no foreground, so a window clipped to the ringed box
+    has the same foreground count, and one reaching past the box holds a ring pixel, hence
+    is never all foreground. The tables share one flat buffer, each from a whole row of its
+    own width. Voxel samples, clipped to the ringed box, read the mask itself where the ring
+    lies in the image, else a ringed copy of the box.
     """
 
     def __init__(self, masks):
@@ -525,30 +525,42 @@ class _SilhouetteTables:
             m8s.append(m.view(np.uint8) if m.dtype == bool else (m != 0).view(np.uint8))
         rects = [_foreground_box(m) for m in m8s]
         self.empty = any(w == 0 for _, _, w, _ in rects)  # a silhouette without foreground
-        rows_c, rows_s, nc, ns = [], [], 0, 0
-        for bx, by, bw, bh in rects:
-            rows_c.append(-(-nc // (bw + 2)))  # first row of the crop, in rows of its width
-            nc = (rows_c[-1] + bh + 2) * (bw + 2)
-            rows_s.append(-(-ns // (bw + 3)))
+        # Where the ring lies in the image it is the mask's own (background: the box holds all
+        # the foreground): the table is the integral of that window and the samples read the
+        # mask. A box at the image's edge is copied with a ring of zeros.
+        inside = [x >= 1 and y >= 1 and x + w < m.shape[1] and y + h < m.shape[0] for m, (x, y, w, h) in zip(m8s, rects)]
+        rows_s, ns = [], 0
+        for _, _, bw, bh in rects:
+            rows_s.append(-(-ns // (bw + 3)))  # first row of the table, in rows of its width
             ns = (rows_s[-1] + bh + 3) * (bw + 3)
-        self.stack = _reused_buffer("octree crops", nc, np.uint8)
         self.sat = _reused_buffer("octree tables", ns, np.int32)
+        nc = sum((w + 2) * (h + 2) for (_, _, w, h), i in zip(rects, inside) if not i)
+        stack = _reused_buffer("octree crops", nc, np.uint8)
+        self.crops, self.stride, s_off, at = [], [], [], 0
         saved = cv2.getNumThreads()
         cv2.setNumThreads(1)  # small images: OpenCV's worker threads cost more than they give
         try:
-            for m, (bx, by, bw, bh), rc, rs in zip(m8s, rects, rows_c, rows_s):
-                crop = self.stack[rc * (bw + 2):(rc + bh + 2) * (bw + 2)].reshape(bh + 2, bw + 2)
-                cv2.copyMakeBorder(m[by:by + bh, bx:bx + bw], 1, 1, 1, 1, cv2.BORDER_CONSTANT, dst=crop, value=0)
-                cv2.integral(crop, self.sat[rs * (bw + 3):(rs + bh + 3) * (bw + 3)].reshape(bh + 3, bw + 3),
+            for m, (x, y, w, h), rs, ins in zip(m8s, rects, rows_s, inside):
+                if ins:
+                    ringed = m[y - 1:y + h + 1, x - 1:x + w + 1]
+                    self.crops.append(m.reshape(-1))
+                    self.stride.append(m.shape[1])
+                    s_off.append((0.5, 0.5))
+                else:
+                    ringed = stack[at:at + (w + 2) * (h + 2)].reshape(h + 2, w + 2)
+                    cv2.copyMakeBorder(m[y:y + h, x:x + w], 1, 1, 1, 1, cv2.BORDER_CONSTANT, dst=ringed, value=0)
+                    self.crops.append(stack[at:])
+                    self.stride.append(w + 2)
+                    s_off.append((1.5 - x, 1.5 - y))
+                    at += ringed.size
+                cv2.integral(ringed, self.sat[rs * (w + 3):(rs + h + 3) * (w + 3)].reshape(h + 3, w + 3),
                              sdepth=cv2.CV_32S)
         finally:
             cv2.setNumThreads(saved)
-        self.itype = np.int32 if ns < 2 ** 31 else np.int64  # indices into the buffers
-        # Per view: its crop and table as flat views from their first row, their row lengths,
-        # and where they end (the ring's last column and row, as window bounds).
-        self.crops = [self.stack[rc * (bw + 2):] for (_, _, bw, _), rc in zip(rects, rows_c)]
+        self.itype = np.int32 if max(ns, max(m.size for m in m8s)) < 2 ** 31 else np.int64  # indices
+        # Per view: its table as a flat view from its first row, its row length, and where the
+        # windows end (the ring's last column and row).
         self.sats = [self.sat[rs * (bw + 3):] for (_, _, bw, _), rs in zip(rects, rows_s)]
-        self.stride = [bw + 2 for _, _, bw, _ in rects]
         self.sat_stride = [bw + 3 for _, _, bw, _ in rects]
         self.last = [(float(bw + 1), float(bh + 1)) for _, _, bw, bh in rects]
         # Image pixel (u, v) + fold = ringed crop coordinate + 0.5: pixel centres at integers,
@@ -557,6 +569,7 @@ class _SilhouetteTables:
         # Voxel samples: the nearest pixel, clipped to the ring, per view (axes, 1) in image pixels.
         self.s_lo = np.array([(x - 1, y - 1) for x, y, _, _ in rects], np.float64)[..., None]
         self.s_hi = np.array([(x + w, y + h) for x, y, w, h in rects], np.float64)[..., None]
+        self.s_off = np.array(s_off, np.float64)[..., None]  # ... then into what the samples read
 
     e = 1e-6  # pixels: float slack of the projections, windows grow by it (``carve_octree``)
 
@@ -566,7 +579,7 @@ class _SilhouetteTables:
         with np.errstate(divide="ignore", invalid="ignore"):  # a centre on the camera's plane: off the image
             c = h[:2] / h[2]
             np.clip(c, self.s_lo[v], self.s_hi[v], out=c)
-            c += self.fold[v][:, None]
+            c += self.s_off[v]
             pix = c.astype(self.itype)
         return self.crops[v].take(pix[1] * self.stride[v] + pix[0], mode="clip") != 0
 

@@ -357,3 +357,18 @@ def test_octree_projections_are_the_cameras(wolf_views):
         cams = cams + [Camera(f"r{k}", 256, 512, K, Rotation.random(random_state=k).as_matrix(), rng.normal(size=3))]
     P = hull._view_constants(cams, np.zeros(3), np.ones(3))[0]
     assert all(np.array_equal(p, c.P) for p, c in zip(P, cams))
+
+
+def test_octree_with_silhouettes_at_the_frame(wolf_views):
+    """Silhouettes touching the image's edges (their box copied with a ring of zeros) and
+    others inside it (the mask read in place): still exactly the voxel test everywhere."""
+    cams, masks, _ = wolf_views
+    masks = [m.copy() for m in masks]
+    masks[0][200:260, :6] = True           # the left edge
+    masks[1][-4:, 100:140] = True          # the bottom edge
+    masks[2][:3, :] = True                 # the whole top row band
+    grid = _cube_grid(96)
+    dense, _ = _dense_centre_samples(cams, masks, grid)
+    got = hull.carve_octree(cams, masks, grid)
+    assert dense.sum() > 1000
+    assert np.array_equal(got, dense), int((got != dense).sum())
