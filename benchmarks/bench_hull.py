@@ -51,13 +51,19 @@ class Timing:
         self.median_s, self.repeats, self.peak_mib, self.result, self.note = median_s, repeats, peak_mib, result, note
 
 
-def measure(fn, budget_s: float, max_repeats: int, slow_s: float, memory: bool = True) -> Timing:
-    """Median of repeated runs after a warm-up, and tracemalloc's peak over one more run."""
+def measure(fn, budget_s: float, max_repeats: int, slow_s: float, memory: bool = True, warm_s: float = 0.3) -> Timing:
+    """Median of repeated runs after a warm-up, and tracemalloc's peak over one more run.
+
+    The warm-up is one run, repeated until ``warm_s`` seconds have passed: a fast method's
+    first few hundred milliseconds here run up to 1.5 times slower (caches, the core's state
+    after whatever ran before)."""
     t = time.perf_counter()
     result = fn()
     warm = time.perf_counter() - t
     if warm > slow_s:
         return Timing(warm, 1, float("nan"), result, "1 run")
+    while time.perf_counter() - t < warm_s:
+        fn()
     n = int(np.clip(budget_s / max(warm, 1e-6), min(5, max_repeats), max_repeats))
     ts = []
     for _ in range(n):
