@@ -235,7 +235,7 @@ def read_image(path, expect_size=None, field="image") -> np.ndarray:
     if img.ndim == 2:
         img = np.repeat(img[..., None], 3, axis=2)
     require(img.shape[2] in (3, 4), path, field, f"1, 3 or 4 channels (found {img.shape[2]})")
-    img = np.ascontiguousarray(img[..., 2::-1])
+    img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)
     if expect_size is not None:
         w, h = expect_size
         require(img.shape[:2] == (h, w), path, field,
