@@ -88,31 +88,45 @@ def dataset_cameras(dataset: io.Dataset, masks=None):
 def segment_views(dataset: io.Dataset, cams, params, images: list | None = None):
     """Silhouettes of the given views: the given masks when present, else background subtraction.
 
-    ``images``: a list that receives each view's decoded image (so it is decoded once)."""
-    from avatar_steps import silhouette
+    ``images``: a list that receives each view's decoded image (so it is decoded once). Views
+    are decoded and segmented on a few threads (OpenCV's decoding and most of the NumPy work
+    release the GIL); errors are raised for the first bad view, as in order."""
+    import os
+    from concurrent.futures import ThreadPoolExecutor
 
-    masks = []
-    for c in cams:
+    def one(c):
+        from avatar_steps import silhouette
+
         size = (c.width, c.height)
         mp = dataset.mask_path(c.id)
-        if images is not None:
-            images.append(io.read_image(dataset.image_path(c.id), size, field="image"))
+        img = io.read_image(dataset.image_path(c.id), size, field="image") if images is not None or mp is None else None
         if mp is not None:
             m = io.read_mask(mp, size, field="mask")
             src = mp
         else:
-            ip = dataset.image_path(c.id)
-            img = images[-1] if images is not None else io.read_image(ip, size, field="image")
             bp = dataset.background_path(c.id)
             require(bp is not None, dataset.root / "backgrounds" / f"{c.id}.png", "background",
                     f"a background plate for view '{c.id}' (or a given mask in masks/)")
             plate = io.read_image(bp, size, field="background")
             m = silhouette.segment(img, plate, params)
-            src = ip
+            src = dataset.image_path(c.id)
         require(bool(m.any()), src, "silhouette",
                 "a subject in view (the silhouette is empty: check the plate or the segment threshold)")
-        masks.append(m)
-    return masks
+        return img, m
+
+    try:
+        workers = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        workers = os.cpu_count() or 1
+    workers = max(1, min(4, workers, len(cams)))
+    if workers == 1:
+        done = [one(c) for c in cams]
+    else:
+        with ThreadPoolExecutor(workers) as pool:
+            done = list(pool.map(one, cams))
+    if images is not None:
+        images.extend(img for img, _ in done)
+    return [m for _, m in done]
 
 
 def _segment_params(args):
