@@ -26,6 +26,7 @@ def label_points(points: np.ndarray, ref_vertices: np.ndarray, ref_parts: np.nda
 
 def subject_part_maps(cameras, masks, hull_vertices, hull_faces, hull_parts) -> list:
     """Per view, an (H, W) int8 map: the body part of each silhouette pixel, -1 outside."""
+    import cv2
     from scipy.ndimage import distance_transform_edt
 
     from avatar_steps.render import MeshRenderer
@@ -37,9 +38,12 @@ def subject_part_maps(cameras, masks, hull_vertices, hull_faces, hull_parts) -> 
         known = lab >= 0
         if not known.any():
             raise ValueError(f"view {cam.id}: the labelled hull does not project into the image")
-        # Silhouette pixels outside the rendered hull: the nearest labelled pixel's part.
-        _, (ri, ci) = distance_transform_edt(~known, return_indices=True)
-        filled = lab[ri, ci]
-        out.append(np.where(m, filled, -1).astype(np.int8))
+        # Silhouette pixels outside the rendered hull: the nearest labelled pixel's part. Every
+        # labelled pixel lies in the box of both, so the transform of the box is the image's.
+        x, y, w, h = cv2.boundingRect((known | m).view(np.uint8))
+        _, (ri, ci) = distance_transform_edt(~known[y:y + h, x:x + w], return_indices=True)
+        part = np.full(m.shape, -1, np.int8)
+        part[y:y + h, x:x + w] = np.where(m[y:y + h, x:x + w], lab[ri + y, ci + x], -1)
+        out.append(part)
     r.release()
     return out
