@@ -117,7 +117,7 @@ def smooth_field(faces: np.ndarray, values: np.ndarray, iterations: int, weight:
 def harmonic_fill(faces: np.ndarray, n: int, known: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Values (n, k) on a mesh: given where ``known``, harmonic (graph Laplacian) elsewhere."""
     import scipy.sparse as sp
-    from scipy.sparse.linalg import spsolve
+    from scipy.sparse.linalg import splu
 
     out = values.copy()
     unknown = ~known
@@ -132,7 +132,9 @@ def harmonic_fill(faces: np.ndarray, n: int, known: np.ndarray, values: np.ndarr
     # Isolated unknown pieces (no path to a known vertex) keep a zero displacement.
     reg = sp.identity(len(ui), format="csc") * 1e-9
     rhs = -Luk @ values[ki]
-    out[ui] = np.column_stack([spsolve(Luu + reg, rhs[:, k]) for k in range(values.shape[1])])
+    # One factorisation for all k columns (a colour's three channels, a displacement's three axes).
+    sol = splu((Luu + reg).tocsc()).solve(np.asarray(rhs, np.float64).reshape(len(ui), -1))
+    out[ui] = sol.reshape(out[ui].shape)
     return out
 
 
