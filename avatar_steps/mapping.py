@@ -189,14 +189,15 @@ def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_
             moved_x.append(unproject(cam, uvp, z[sel]))
         if moved_i:
             mi, mx = np.concatenate(moved_i), np.concatenate(moved_x)
-            np.add.at(acc, mi, mx)
-            np.add.at(cnt, mi, 1)
+            # A vertex is moved once per view (one part each), so plain indexed adds suffice.
+            acc[mi] += mx
+            cnt[mi] += 1
             if merge == "lsq":
                 ray = vertices[mi] - cam.center
                 ray /= np.linalg.norm(ray, axis=1, keepdims=True)
                 Pk = np.eye(3)[None] - ray[:, :, None] * ray[:, None, :]
-                np.add.at(normal_eq, mi, Pk)
-                np.add.at(rhs, mi, np.einsum("nij,nj->ni", Pk, mx - vertices[mi]))
+                normal_eq[mi] += Pk
+                rhs[mi] += np.einsum("nij,nj->ni", Pk, mx - vertices[mi])
             per_view.append((mi, mx))
         else:
             per_view.append((np.zeros(0, int), np.zeros((0, 3))))
@@ -292,8 +293,8 @@ def outline_moves(V, faces, cameras, fields, band_px: float = 2.0, max_step_px: 
         ray = V[idx] - cam.center
         ray /= np.linalg.norm(ray, axis=1, keepdims=True)
         Pk = np.eye(3)[None] - ray[:, :, None] * ray[:, None, :]
-        np.add.at(normal_eq, idx, Pk)
-        np.add.at(rhs, idx, np.einsum("nij,nj->ni", Pk, target - V[idx]))
+        normal_eq[idx] += Pk  # idx: distinct vertices (a selection of np.nonzero's)
+        rhs[idx] += np.einsum("nij,nj->ni", Pk, target - V[idx])
     r.release()
     return normal_eq, rhs
 
