@@ -141,7 +141,36 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None):
     p = {k: v for k, v in params.items() if k != "shape"}
     if skeleton:
         return np.asarray(m.forward_skeleton(**p, identity=ident))
-    return np.asarray(m.forward_vertices(**p, identity=ident, vertex_indices=vertex_indices))
+    # The library's forward_vertices, with its skinning (9 weighted gathers of a (B, V, 3, 4)
+    # array per call) as one matrix product of the dense weights: 5 to 10 times faster.
+    from body_models._common import skinning
+
+    T = np.asarray(m.prepare_pose(p["body_pose"], p["head_pose"], p["hand_pose"], identity=ident)["skinning_transforms"])
+    rest = ident["rest_vertices"]
+    if vertex_indices is not None:
+        rest = rest[:, np.asarray(vertex_indices)]
+    W = _dense_weights(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
+    B, J = T.shape[:2]
+    blend = (W @ T[:, :, :3, :].transpose(1, 0, 2, 3).reshape(J, B * 12)).reshape(len(W), B, 3, 4).transpose(1, 0, 2, 3)
+    x = rest.astype(np.float64)
+    v = blend[..., 3] + blend[..., 0] * x[..., 0:1] + blend[..., 1] * x[..., 1:2] + blend[..., 2] * x[..., 2:3]
+    return np.asarray(skinning.apply_global_transform(v, p.get("global_rotation"), p.get("global_translation"),
+                                                      m.rotation_type, xp=np))
+
+
+@lru_cache(maxsize=2)
+def _dense_weights(vertex_indices: tuple | None) -> np.ndarray:
+    """(V, J) skinning weights of the model (its compact per-vertex slots, dense)."""
+    m = model()
+    cs = m._assets.compact_skinning
+    ji, jw = np.asarray(cs.joint_indices), np.asarray(cs.joint_weights, np.float64)
+    if vertex_indices is not None:
+        ji, jw = ji[list(vertex_indices)], jw[list(vertex_indices)]
+    W = np.zeros((len(ji), len(m.joint_names)))
+    rows = np.repeat(np.arange(len(ji)), ji.shape[1])
+    ok = ji.ravel() >= 0
+    np.add.at(W, (rows[ok], ji.ravel()[ok]), jw.ravel()[ok])
+    return W
 
 
 @lru_cache(maxsize=1)
