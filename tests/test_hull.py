@@ -372,3 +372,12 @@ def test_octree_with_silhouettes_at_the_frame(wolf_views):
     got = hull.carve_octree(cams, masks, grid)
     assert dense.sum() > 1000
     assert np.array_equal(got, dense), int((got != dense).sum())
+
+
+def test_octree_with_an_empty_silhouette_is_empty(wolf_views):
+    """One view without foreground: nothing projects into it, the hull is empty (no error)."""
+    cams, masks, _ = wolf_views
+    masks = [m.copy() for m in masks]
+    masks[3][:] = False
+    assert not hull.carve_octree(cams, masks, _cube_grid(32)).any()
+    assert not hull.carve_octree(cams, masks, _cube_grid(32), conservative=True).any()
