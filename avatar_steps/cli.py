@@ -94,9 +94,9 @@ def segment_views(dataset: io.Dataset, cams, params, images: list | None = None)
     import os
     from concurrent.futures import ThreadPoolExecutor
 
-    def one(c):
-        from avatar_steps import silhouette
+    from avatar_steps import silhouette
 
+    def one(c):
         size = (c.width, c.height)
         mp = dataset.mask_path(c.id)
         img = io.read_image(dataset.image_path(c.id), size, field="image") if images is not None or mp is None else None

@@ -439,13 +439,12 @@ _CUBE_CORNERS = np.indices((2, 2, 2)).reshape(3, 8).T.astype(np.float64)
 
 
 def _view_constants(cameras, origin, size):
-    """Per view: the projection ``P`` (V, 3, 4), as ``Camera.P`` computes it, and
-    ``_radius_constants``'s radii, ``|R[2]|_1`` and greatest depth."""
+    """Per view: the projection ``Camera.P`` stacked (V, 3, 4), and ``_radius_constants``'s
+    radii, ``|R[2]|_1`` and greatest depth."""
     K = np.array([c.K for c in cameras], np.float64)
     R = np.array([c.R for c in cameras], np.float64)
     t = np.array([c.t for c in cameras], np.float64)
-    P = K @ np.concatenate([R, t[:, :, None]], axis=2)  # bit for bit Camera.P (checked in the tests)
-    return (P,) + _radius_constants(K, R, t, origin, size)
+    return (np.stack([c.P for c in cameras]),) + _radius_constants(K, R, t, origin, size)
 
 
 def _radius_constants(K, R, t, origin, size):

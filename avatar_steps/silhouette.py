@@ -90,6 +90,7 @@ def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15
     """Keep the largest 8-connected component (and those at least ``keep_fraction`` of it);
     fill holes under ``hole_px`` pixels."""
     import cv2
+    from skimage.morphology import remove_small_holes
 
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     if n <= 1:
@@ -99,10 +100,5 @@ def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15
     keep[0] = False  # label 0: the background
     out = keep[lab]
     if hole_px > 0:
-        # Holes: 4-connected components of the rest, those touching the frame included (as
-        # skimage's remove_small_holes counts them), filled up to hole_px pixels.
-        n, lab, stats, _ = cv2.connectedComponentsWithStats((~out).view(np.uint8), connectivity=4)
-        small = stats[:, cv2.CC_STAT_AREA] <= hole_px
-        small[0] = False  # label 0: the kept components themselves
-        out |= small[lab]
+        out = remove_small_holes(out, max_size=hole_px)
     return out

@@ -211,10 +211,11 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
         if "numpy_projection" in res:
             print(f"  octree vs NumPy projection: agreement {float((occ == res['numpy_projection'].result).mean()):.7f}")
         if n == 128 and "open3d_carve" in res:
-            # In turns, here: after the larger sizes the process's heap is another (the octree
-            # ran about 10 % slower there).
+            # In turns, here: measured after the larger sizes, the octree ran 3.3 ms in turns
+            # against 2.8 ms alone in the same run (the cause was not found).
             o3d_s, oct_s, ratios = args.turns = interleaved_ratio(cams, masks, o3d_images)
-            print(f"  Open3D and the octree in turns (15 rounds of 1 Open3D run, 5 + 40 octree runs): "
+            print(f"  Open3D and the octree in turns ({TURNS['rounds']} rounds of 1 Open3D run, "
+                  f"{TURNS['warm']} + {TURNS['batch']} octree runs): "
                   f"Open3D {o3d_s * 1000:.1f} ms, octree {oct_s * 1000:.2f} ms, {o3d_s / oct_s:.0f} x "
                   f"(per round {np.min(ratios):.0f} to {np.max(ratios):.0f} x)")
             rows.append({"resolution": 128, "views": V, "image": image, "method": "open3d_over_octree_in_turns",
@@ -223,7 +224,11 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
     return times
 
 
-def interleaved_ratio(cams, masks, o3d_images, n: int = 128, rounds: int = 15, warm: int = 5, batch: int = 40):
+TURNS = {"rounds": 15, "warm": 5, "batch": 40}  # the in-turns measurement of the targets' ratio
+
+
+def interleaved_ratio(cams, masks, o3d_images, n: int = 128, rounds: int = TURNS["rounds"], warm: int = TURNS["warm"],
+                      batch: int = TURNS["batch"]):
     """Open3D's carve against the octree's, run in turns: one Open3D run, then ``warm`` untimed
     and ``batch`` timed octree runs, ``rounds`` times, so that both meet the same phases of a
     shared machine, which drift over seconds. (Right after Open3D's run the first few octree
