@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 CORES ?= 2
 CONFIG ?= config/paper.yaml
 
-.PHONY: setup reproduce test test-fast bench clean
+.PHONY: setup reproduce test test-fast lint bench clean
 
 setup:
 	@bash workflow/scripts/setup.sh
@@ -13,8 +13,12 @@ reproduce: setup
 	$(VENV)/bin/snakemake --cores $(CORES) --configfile $(CONFIG) --workflow-profile workflow/profiles/default
 	$(VENV)/bin/snakemake --cores 1 --configfile $(CONFIG) --report results/report.html
 
-test: setup
+test: setup lint
 	$(PY) -m pytest -q tests
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 test-fast: setup
 	$(PY) -m pytest -q -m "not slow" tests

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from avatar_steps.io import atomic_path
+
 PAPER_TABLE = [  # the paper's Table 1
     ("Wolf", "wolf", "Synthetic", 8, "256x512", "64x64x64"),
     ("Roberto", "roberto", "Real", 4, "256x512", "64x64x64"),
@@ -44,8 +46,6 @@ def population_of(dataset: str) -> str:
 
 
 def write_table(rows: list, csv_path, md_path) -> None:
-    from avatar_steps.io import atomic_path
-
     cols = []
     for r in rows:
         cols += [k for k in r if k not in cols]
@@ -72,8 +72,6 @@ def _fmt(v) -> str:
 
 def paper_table(rows: list, path) -> None:
     """The paper's Table 1 reproduced, beside the numbers obtained here."""
-    from avatar_steps.io import atomic_path
-
     lines = ["| Model | Type | Images | Image size | Visual hull | hull IoU | MPJPE (cm) | surface mean (mm), paper's "
              "method | surface mean (mm), fit | MPJPE fit (cm) | silhouette IoU | PSNR subject (dB) | time (s) |",
              "|" + "---|" * 13]
@@ -103,8 +101,6 @@ def plots(rows: list, out_dir) -> list:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from avatar_steps.io import atomic_path
 
     out = []
     for axis, label in (("resolution", "voxels along the box (N^3)"), ("views", "views")):

@@ -21,7 +21,7 @@ from avatar_steps.io import REPO_ROOT
 
 MODEL_TO_WORLD = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
 
-# HAnim joint -> MakeHuman bone whose head is that joint (CONVENTIONS.md).
+# HAnim joint -> MakeHuman bone whose head is that joint (docs/conventions.md).
 HANIM_TO_BONE = {
     "sacroiliac": "root",
     "l_hip": "upperleg01.L",
@@ -173,15 +173,34 @@ def _dense_weights(vertex_indices: tuple | None) -> np.ndarray:
     return W
 
 
+@dataclass(frozen=True)
+class Rig:
+    """The body model's fixed structure (shared, cached: do not modify its arrays).
+
+    Attributes
+    ----------
+    names : list of the model's bone names, parents first
+    parents : (J,) int index of each bone's parent (-1 for the root)
+    faces : (F, 3) int64 triangles (each MakeHuman quad split in two)
+    parts : (N,) int index into :data:`PARTS` of each vertex (its most weighted bone's part)
+    """
+
+    names: list
+    parents: np.ndarray
+    faces: np.ndarray
+    parts: np.ndarray
+
+
 @lru_cache(maxsize=1)
-def _rig():
+def rig() -> Rig:
+    """The model's :class:`Rig` (built once per process)."""
     m = model()
     names = list(m.joint_names)
     faces = np.asarray(m.faces)
     tris = np.concatenate([faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]]).astype(np.int64)
     bone_of_vertex = np.asarray(m.skin_weights).argmax(axis=1)
     part_index = np.array([PARTS.index(bone_part(n)) for n in names])
-    return names, np.asarray(m.parents), tris, part_index[bone_of_vertex]
+    return Rig(names, np.asarray(m.parents), tris, part_index[bone_of_vertex])
 
 
 @dataclass
@@ -256,7 +275,8 @@ def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
         the vector from ``bone_b``'s head to ``bone_a``'s head points as near ``target2`` as it can.
     """
     m = model()
-    names, parents, _, _ = _rig()
+    rg = rig()
+    names, parents = rg.names, rg.parents
     p = m.get_rest_pose(batch_dims=(1,))
     if shape is not None:
         p["shape"] = np.asarray(shape, np.float64).reshape(1, 6)
@@ -306,11 +326,12 @@ def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
 
 
 def hanim_joints(transforms: np.ndarray, vertices: np.ndarray) -> dict:
-    """HAnim joints (CONVENTIONS.md) from bone transforms; head_top is the head's highest vertex.
+    """HAnim joints (docs/conventions.md) from bone transforms; head_top is the head's highest vertex.
 
     ``vertices`` are those of the full Anny mesh (their part labels pick the head).
     """
-    names, _, _, parts = _rig()
+    rg = rig()
+    names, parts = rg.names, rg.parts
     idx = {n: i for i, n in enumerate(names)}
     heads = transforms[:, :3, 3]
     joints = {h: heads[idx[b]].copy() for h, b in HANIM_TO_BONE.items()}
@@ -325,7 +346,8 @@ def make_body(shape=None, rotations_deg=None, yaw_deg: float = 0.0, position_xz=
 
     ``position_xz`` is where the midpoint between the hips stands, metres.
     """
-    _, _, tris, parts = _rig()
+    rg = rig()
+    tris, parts = rg.faces, rg.parts
     posed = pose_body(shape, rotations_deg)
     verts, T = posed.vertices, posed.transforms.copy()
     Ry = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()

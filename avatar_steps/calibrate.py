@@ -69,7 +69,7 @@ def aim_and_focal(masks, angles, d, hc, H, width, height, focal=None) -> tuple[f
 
 
 def rough_cameras(turntable: dict, ids, masks, width: int, height: int) -> tuple[list, dict]:
-    """Cameras from a turntable block (CONVENTIONS.md) and the silhouettes; and how f was found."""
+    """Cameras from a turntable block (docs/conventions.md) and the silhouettes; and how f was found."""
     d = float(turntable["distance_m"])
     hc = float(turntable["camera_height_m"])
     H = float(turntable["subject_height_m"])

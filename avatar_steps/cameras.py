@@ -1,7 +1,7 @@
 """The one camera model of the project: OpenCV pinhole, world +Y up, metres.
 
 ``x_cam = R @ X_world + t``; x right, y down, z forward; ``[u, v, 1] ~ K @ x_cam``;
-pixel (0, 0) is the centre of the top-left pixel (see CONVENTIONS.md). The
+pixel (0, 0) is the centre of the top-left pixel (see docs/conventions.md). The
 renderer, the hull and every later stage project through this module.
 """
 

@@ -21,15 +21,16 @@ stages (the plane-sweep hull, its marching-cubes surface, the one renderer, the 
   are not; a mask with an *extra* region is not covered while the others are; a bad camera
   leaves both its own mask and the others uncovered, and the others' hull, rendered through it,
   matches its mask after a shift and roll of the image, which gives the camera's error in degrees;
-- **pose**: the pose stage (``cli.pose_stage``) on the hull; a refusal (a SkeletonError: arms
+- **pose**: the pose stage (``pipeline.pose_stage``) on the hull; a refusal (a SkeletonError: arms
   joined to the torso, no neck, ...) makes the set doubtful, with the stage's reason; and from the
   fitted skeleton, the views in which each forearm stands clear of the torso (self-occlusion).
 
 Every reason carries a code, the view where it concerns one, the measured value and the
 threshold. The verdict is ``unusable`` when a reason is, else ``doubtful`` when a reason is, else
-``good``; a ``note`` (a hand touching the frame) is reported and changes nothing. The thresholds below were set on the shipped specs and on copies of them damaged on
-purpose (``workflow/scripts/calibrate_check.py``, ``avatar_steps.damage``); each comment gives the
-numbers they separate (wolf and the pose specs at 8 views of 256x512, hull 128^3).
+``good``; a ``note`` (a hand touching the frame) is reported and changes nothing. Each criterion
+is one function below; their thresholds and measurements are in :mod:`avatar_steps.criteria`, set
+on the shipped specs and on copies of them damaged on purpose (``workflow/scripts/calibrate_check.py``,
+``avatar_steps.damage``).
 """
 
 from __future__ import annotations
@@ -38,86 +39,34 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from avatar_steps.cameras import Camera
+from avatar_steps import criteria, dataset, pipeline
+from avatar_steps.criteria import (
+    BORDER_MIN_PX,
+    CAMERA_UNUSABLE_MISSING,
+    CAMERA_UNUSABLE_PX,
+    CHECK_RESOLUTION,
+    CUT_FEET_SHARE,
+    CUT_NOTE_SHARE,
+    CUT_UNUSABLE_SHARE,
+    DISAGREE_DOUBTFUL,
+    EXPLAINED_MIN,
+    EXPLAINED_RATIO,
+    MAX_AZIMUTH_GAP_DEG,
+    MAX_DIRECTION_GAP_DEG,
+    MAX_ROLL_DEG,
+    MAX_SHIFT_PX,
+    MIN_ARM_CLEAR_SHARE,
+    MIN_VIEWS,
+    OWN_MISSING,
+    UNUSABLE_MISSING,
+    arm_clearance,
+    body_level,
+    border_pixels,
+    camera_offset,
+    view_spread,
+)
 from avatar_steps.reference import silhouette_iou
-
-# ---------------------------------------------------------------- thresholds
-#: Resolution of the check's hulls: 128^3 (1.2-1.5 cm voxels on a standing person). The undamaged
-#: specs' silhouettes are then covered by the reprojected hull to the opening below (uncovered share
-#: 0.000 on all 9 pose and wolf specs); 192^3 gave the same shares at twice the time.
-CHECK_RESOLUTION = 128
-#: Views needed at all: two views carve a diamond-shaped prism, not a body (the sweep's 2-view
-#: runs are all refused by the pose stage; wolf's 3 views are refused too, but the check says so
-#: through the pose stage's own refusal, doubtful).
-MIN_VIEWS = 3
-#: Largest gap between the views' azimuths around the subject: beyond it one side of the subject
-#: is never seen (3 views at 120 degrees pass).
-MAX_AZIMUTH_GAP_DEG = 150.0
-#: Largest gap between the view directions modulo 180 degrees (opposite views see mirrored
-#: outlines): 8 views at 45 degrees give 45; 4 views at 90 degrees give 90, and with 4 views the
-#: hull joins an arm to the torso for half of the population's subjects (README), so they are
-#: doubtful.
-MAX_DIRECTION_GAP_DEG = 60.0
-#: Mask pixels on an image border row / column for the subject to count as cut there (one
-#: pixel can be a stray segmentation speck).
-BORDER_MIN_PX = 2
-#: A cut is measured by the share of the subject's projected area beyond the border (the hull of
-#: the other views, which the cut view leaves unknown there, rendered through that view with its
-#: image grown past the border). Below CUT_NOTE_SHARE a side or top border only touches the
-#: subject: noted, the verdict unchanged (the shipped legs_apart and turned_torso specs have a hand
-#: at the side border of some views, 0.8 % and 0.1 % outside, and reconstruct to 1.1 and 1.0 mm
-#: (fit); lean 0.2 %, 1.1 mm; roberto's and miki's fingertips touch it, 0.0 %).
-CUT_NOTE_SHARE = 0.02
-#: Beyond the bottom border the feet are lost first, and the pose stage reads the facing from
-#: them: any loss over this share is unusable. One view of wolf cut at the ankles (4.9 % outside):
-#: surface 5.2 mm (fit; 10.5 mm paper) but MPJPE 38.6 cm, left and right swapped; at the shins
-#: (10.8 %): 6.1 mm, 40.9 cm; at the knees (19.5 %): refused. A sole on the bottom row is noted.
-CUT_FEET_SHARE = 0.005
-#: Beyond the top or a side border: from this share the set is unusable; between CUT_NOTE_SHARE
-#: and it, doubtful. A cut through the middle of the head in one view (2.3 % outside) reconstructs
-#: to 1.3 mm and 2.8 cm (doubtful); larger top or side cuts were not in the calibration (a guess:
-#: twice the head's cut).
-CUT_UNUSABLE_SHARE = 0.04
-#: Side length (pixels) of the opening that keeps only compact uncovered regions: slivers along
-#: the outline (voxel sampling, the renderer's rasterisation) are under 3 px wide; an arm in a
-#: 256x512 view is 12-18 px wide, a hand 7-10 px.
-CORE_OPEN_PX = 7
-#: Share of a mask left uncovered by the all-view hull (after the opening) that one view must
-#: explain to be named: removing it brings the others under EXPLAINED_RATIO of it. Undamaged specs:
-#: 0.000; miki 0.015, roberto 0.036 (rough turntable calibration: fingertips, doubtful); wolf's
-#: left hand painted out of one view 0.028 (1.6 mm fit, 5.8 mm paper: doubtful); a camera panned
-#: by 0.5 degree 0.005 (5.7 mm: passes).
-EXPLAINED_MIN = 0.01
-#: The culprit's removal must bring the others' uncovered share under this fraction of the
-#: all-view value (missing arm: 0.092 -> 0.000; camera panned 5 degrees: 0.98 -> 0.000).
-EXPLAINED_RATIO = 0.35
-#: Uncovered share that no single view explains, from which the views disagree (doubtful), e.g.
-#: calibration errors spread over several views; the undamaged specs leave 0.000.
-DISAGREE_DOUBTFUL = 0.03
-#: Uncovered share from which a mask lacking a part, or views that disagree, make the set
-#: unusable: an arm painted out of one view carves 0.092 (wolf), 0.101 (step), 0.077 (roberto)
-#: of another view's silhouette away, and each run is refused by the pose stage; a hand, 0.028,
-#: reconstructs to 1.6 mm.
-UNUSABLE_MISSING = 0.06
-#: A culprit camera is unusable when re-registering it needs an image shift (pan or tilt) of this
-#: many pixels or more, or when this share of a silhouette is carved away. On wolf (f = 620 px) a
-#: pan or tilt of 1 degree is 11 px: tilt 1 carves the feet (refused), pan 1 reconstructs to
-#: 11.5 mm (the one survivor, a false alarm); 1.5, 2 and 5 degrees are all refused (also on
-#: arms_raised); a roll moves the outline less (roll 3 and 5 degrees: 3.5 and 5.7 mm, doubtful);
-#: 0.5 degree (5 px) leaves 0.5 % uncovered, under EXPLAINED_MIN (5.7 mm, passes).
-CAMERA_UNUSABLE_PX = 8.0
-CAMERA_UNUSABLE_MISSING = 0.3
-#: Own-view share (own mask uncovered by the all-view hull) above which the culprit's own mask is
-#: inconsistent too (a bad camera, or a mask with an extra region) rather than only the others.
-OWN_MISSING = 0.01
-#: Largest image shift (pixels) and roll (degrees) searched to re-register a culprit camera.
-MAX_SHIFT_PX = 80
-MAX_ROLL_DEG = 8.0
-#: Views (share) in which each forearm must stand clear of the projected torso; below, the arms
-#: merge with the torso in most views (self-occlusion). Wolf: each arm clear in 6 of 8 views,
-#: arms_forward and sit_on_air 4 of 8; wolf with its arms hanging against the torso: 0 of 8
-#: (reconstructs to 2.6 mm with 8 views, but MPJPE 10.4 cm with 4: doubtful).
-MIN_ARM_CLEAR_SHARE = 0.25
+from avatar_steps.skeleton import SkeletonError
 
 VERDICTS = ("good", "doubtful", "unusable")
 
@@ -163,225 +112,25 @@ class CheckResult:
         return out
 
 
-# ---------------------------------------------------------------- helpers
-def _core(region: np.ndarray, k: int = CORE_OPEN_PX) -> np.ndarray:
-    import cv2
-
-    ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
-    return cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_OPEN, ker) > 0
+# ---------------------------------------------------------------- the criteria
+def _reason(code, severity, message, view=None, value=None, threshold=None, **details) -> Reason:
+    return Reason(code, severity, message, view, None if value is None else float(value),
+                  None if threshold is None else float(threshold), details)
 
 
-def _share(region: np.ndarray, mask: np.ndarray) -> float:
-    return float(region.sum() / max(int(mask.sum()), 1))
+@dataclass
+class _Frame:
+    """Borders each view's silhouette touches (view id -> borders), and the views padded there
+    with foreground (unknown: it carves nothing) for the hulls."""
+
+    cut: dict
+    cams: list
+    masks: list
+    offsets: list          # (top, left) pad of each view
 
 
-def _hull_centre(h):
-    if h is None or not h.occupancy.any():
-        return None
-    return h.grid.origin + (np.argwhere(h.occupancy).mean(0) + 0.5) * h.grid.voxel_size
-
-
-def _axis_centre(cameras) -> np.ndarray:
-    """The point nearest to every optical axis (least squares): where the views look."""
-    A, b = np.zeros((3, 3)), np.zeros(3)
-    for c in cameras:
-        d = c.R[2]
-        P = np.eye(3) - np.outer(d, d)
-        A += P
-        b += P @ c.center
-    return np.linalg.lstsq(A, b, rcond=None)[0]
-
-
-def view_spread(cameras, centre) -> dict:
-    """Azimuths (degrees, about the vertical through ``centre``) of the camera centres; the
-    largest gap between them, and between the view directions modulo 180 degrees."""
-    az = np.array([np.degrees(np.arctan2(c.center[0] - centre[0], c.center[2] - centre[2])) % 360 for c in cameras])
-
-    def gap(a, period):
-        a = np.sort(a % period)
-        if len(a) < 2:
-            return float(period)
-        return float(max(np.max(np.diff(a)), period - (a[-1] - a[0])))
-
-    return {"azimuths_deg": az.tolist(), "max_gap_deg": gap(az, 360.0), "max_direction_gap_deg": gap(az, 180.0)}
-
-
-def border_pixels(mask: np.ndarray) -> dict:
-    return {"top": int(mask[0].sum()), "bottom": int(mask[-1].sum()),
-            "left": int(mask[:, 0].sum()), "right": int(mask[:, -1].sum())}
-
-
-def _pad_view(cam: Camera, mask: np.ndarray, borders, pad_x: int, pad_y: int):
-    """The view with its image grown past the cut ``borders``; the new pixels are foreground
-    (unknown: they carve nothing). K's principal point follows a top or left pad."""
-    top = pad_y if "top" in borders else 0
-    bottom = pad_y if "bottom" in borders else 0
-    left = pad_x if "left" in borders else 0
-    right = pad_x if "right" in borders else 0
-    m = np.pad(mask, ((top, bottom), (left, right)), constant_values=True)
-    K = cam.K.copy()
-    K[0, 2] += left
-    K[1, 2] += top
-    return Camera(cam.id, cam.width + left + right, cam.height + top + bottom, K, cam.R, cam.t, cam.dist), m, (top, left)
-
-
-def _carve(cameras, masks, resolution, margin_px):
-    from avatar_steps import hull
-
-    try:
-        return hull.visual_hull(cameras, masks, resolution, margin_px=margin_px), None
-    except ValueError as e:
-        return None, str(e)
-
-
-def _render(h, cameras) -> list:
-    """The hull's marching-cubes surface rendered into ``cameras`` (empty masks for no hull)."""
-    from avatar_steps import hull as hull_mod
-    from avatar_steps.reference import silhouettes
-
-    if h is None or not h.occupancy.any():
-        return [np.zeros((c.height, c.width), bool) for c in cameras]
-    V, F = hull_mod.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
-    return silhouettes(V, F, cameras)
-
-
-def camera_offset(sil: np.ndarray, mask: np.ndarray, cam: Camera) -> dict:
-    """Re-register a view: the image shift (and roll about the principal point) that best lays
-    ``mask`` onto ``sil`` (the other views' hull rendered through this camera), as IoU before and
-    after and the rotation (pan, tilt, roll, degrees) of the camera that it amounts to."""
-    import cv2
-    from scipy.signal import fftconvolve
-
-    S = sil.astype(np.float32)
-    best = (silhouette_iou(sil, mask), 0.0, 0.0, 0.0)
-    before = best[0]
-    cx, cy = float(cam.K[0, 2]), float(cam.K[1, 2])
-    ns, h, w = S.sum(), S.shape[0], S.shape[1]
-    for roll in np.arange(-MAX_ROLL_DEG, MAX_ROLL_DEG + 1e-9, 1.0):
-        M = mask.astype(np.float32)
-        if roll:
-            A = cv2.getRotationMatrix2D((cx, cy), float(roll), 1.0)
-            M = cv2.warpAffine(M, A, (w, h), flags=cv2.INTER_NEAREST)
-        # Intersection of S and M shifted by (dy, dx), for every shift at once.
-        inter = fftconvolve(S, M[::-1, ::-1], mode="full")
-        union = ns + M.sum() - inter
-        iou = np.where(union > 0, inter / np.maximum(union, 1), 0)
-        oy, ox = h - 1, w - 1  # zero shift in the 'full' output
-        win = iou[max(oy - MAX_SHIFT_PX, 0):oy + MAX_SHIFT_PX + 1, max(ox - MAX_SHIFT_PX, 0):ox + MAX_SHIFT_PX + 1]
-        j, i = np.unravel_index(int(np.argmax(win)), win.shape)
-        if win[j, i] > best[0] + 1e-6:
-            best = (float(win[j, i]), float(i + max(ox - MAX_SHIFT_PX, 0) - ox), float(j + max(oy - MAX_SHIFT_PX, 0) - oy),
-                    float(roll))
-    iou, dx, dy, roll = best
-    pan = float(np.degrees(np.arctan2(dx, cam.K[0, 0])))
-    tilt = float(np.degrees(np.arctan2(dy, cam.K[1, 1])))
-    return {"iou_before": before, "iou_after": iou, "shift_px": [dx, dy], "roll_deg": roll,
-            "pan_deg": pan, "tilt_deg": tilt, "rotation_deg": float(np.sqrt(pan ** 2 + tilt ** 2 + roll ** 2))}
-
-
-LEVELS = ((0.06, "the feet"), (0.2, "the shins"), (0.33, "the knees"), (0.47, "the thighs"), (0.56, "the hips"),
-          (0.7, "the waist"), (0.8, "the chest"), (0.86, "the shoulders"), (0.89, "the neck"), (1.01, "the head"))
-
-
-def body_level(fraction: float) -> str:
-    """A body part at a height given as a fraction of the standing subject's height."""
-    for top, name in LEVELS:
-        if fraction < top:
-            return name
-    return "above the head"
-
-
-def _cut_level(h, cam: Camera, border: str) -> float | None:
-    """World height (metres) where ``border`` of the view runs through the hull: the median height
-    of the hull's voxels that project onto that border's pixel row or column."""
-    if h is None or not h.occupancy.any():
-        return None
-    idx = np.argwhere(h.occupancy)
-    X = h.grid.origin + (idx + 0.5) * h.grid.voxel_size
-    uv, z = cam.project(X)
-    u, v = uv[:, 0], uv[:, 1]
-    inside = (z > 0) & (u > -0.5) & (u < cam.width - 0.5) & (v > -0.5) & (v < cam.height - 0.5)
-    band = {"top": v < 1.5, "bottom": v > cam.height - 2.5, "left": u < 1.5, "right": u > cam.width - 2.5}[border]
-    sel = inside & band
-    if not sel.any():
-        return None
-    return float(np.median(X[sel, 1]))
-
-
-# ---------------------------------------------------------------- self-occlusion
-def _torso_polygon(joints: dict, forward: np.ndarray, cam: Camera) -> np.ndarray | None:
-    """The torso as a box (hips to the base of the neck, shoulders' width, 0.6 of it deep)
-    projected into the view: its 2D convex hull."""
-    import cv2
-
-    need = ("l_shoulder", "r_shoulder", "l_hip", "r_hip", "vc7")
-    if not all(k in joints for k in need):
-        return None
-    J = {k: np.asarray(v, float) for k, v in joints.items()}
-    lr = J["l_shoulder"] - J["r_shoulder"]
-    lr[1] = 0
-    half_w = 0.5 * float(np.linalg.norm(lr))
-    lr = lr / max(np.linalg.norm(lr), 1e-9)
-    f = np.asarray(forward, float)
-    f = f - lr * float(f @ lr)
-    f[1] = 0
-    f = f / max(np.linalg.norm(f), 1e-9)
-    half_d = 0.6 * half_w
-    lo = 0.5 * (J["l_hip"] + J["r_hip"])
-    hi = J["vc7"]
-    corners = [p + a * half_w * lr + b * half_d * f for p in (lo, hi) for a in (-1, 1) for b in (-1, 1)]
-    uv, z = cam.project(np.array(corners))
-    if np.any(z <= 0):
-        return None
-    return cv2.convexHull(uv.astype(np.float32))
-
-
-def arm_clearance(joints: dict, forward, cameras) -> dict:
-    """Per view, which forearms (elbow to wrist, 5 points) project clear of the torso box:
-    {view id: {"l": bool, "r": bool}}."""
-    import cv2
-
-    out = {}
-    for cam in cameras:
-        poly = _torso_polygon(joints, forward, cam)
-        row = {}
-        for side in ("l", "r"):
-            e, w = f"{side}_elbow", f"{side}_wrist"
-            if poly is None or e not in joints or w not in joints:
-                continue
-            P = np.linspace(np.asarray(joints[e], float), np.asarray(joints[w], float), 5)
-            uv, _ = cam.project(P)
-            row[side] = bool(all(cv2.pointPolygonTest(poly, (float(a), float(b)), False) < 0 for a, b in uv))
-        out[cam.id] = row
-    return out
-
-
-# ---------------------------------------------------------------- the check
-def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px: int = 0, pose: bool = True) -> CheckResult:
-    """Judge a set of views: ``cameras`` (list of :class:`Camera`) and their silhouettes ``masks``
-    ((H, W) bool each, as the pipeline would carve them). ``margin_px`` grows the silhouettes
-    before carving, as the pipeline does for a rough calibration. Pure: reads and writes no file.
-    """
-    from avatar_steps import cli
-
-    cameras, masks = list(cameras), [np.asarray(m, bool) for m in masks]
-    n = len(cameras)
-    if n == 0 or len(masks) != n:
-        raise ValueError("need one mask per camera and at least one view")
-    reasons: list[Reason] = []
-    views = {c.id: {"mask_px": int(m.sum())} for c, m in zip(cameras, masks)}
-    summary: dict = {"views": n, "resolution": resolution, "margin_px": margin_px}
-
-    view_reasons: list[Reason] = []
-
-    def add(code, severity, message, view=None, value=None, threshold=None, _to=reasons, **details):
-        _to.append(Reason(code, severity, message, view, None if value is None else float(value),
-                          None if threshold is None else float(threshold), details))
-
-    def add_view(*a, **k):
-        add(*a, _to=view_reasons, **k)
-
-    # ---- the frame: borders the silhouette touches; padded as unknown for the hulls below
+def _frame(cameras, masks, views) -> _Frame:
+    """The frame: the borders the silhouettes touch; padded as unknown for the hulls."""
     cut = {}
     pad_cams, pad_masks, offsets = [], [], []
     for c, m in zip(cameras, masks):
@@ -390,21 +139,23 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
         touched = [b for b, k in bp.items() if k >= BORDER_MIN_PX]
         if touched:
             cut[c.id] = touched
-            pc, pm, off = _pad_view(c, m, touched, c.width // 2, c.height // 2)
+            pc, pm, off = criteria.pad_view(c, m, touched, c.width // 2, c.height // 2)
         else:
             pc, pm, off = c, m, (0, 0)
         pad_cams.append(pc)
         pad_masks.append(pm)
         offsets.append(off)
-    own = masks  # compared with the masks as given (a margin grows only what is carved)
+    return _Frame(cut, pad_cams, pad_masks, offsets)
 
-    # ---- the hull of all views, rendered back into each
-    h_all, err = _carve(pad_cams, pad_masks, resolution, margin_px)
+
+def _hull_of_all(cameras, own, frame: _Frame, resolution, margin_px, views, summary):
+    """The hull of all views, rendered back into each: (hull or None, each mask's uncovered share)."""
+    h_all, err = criteria.carve(frame.cams, frame.masks, resolution, margin_px)
     summary["hull_error"] = err
-    sil_all = _render(h_all, cameras)
+    sil_all = criteria.render(h_all, cameras)
     missing = []
     for c, s, m in zip(cameras, sil_all, own):
-        miss = _share(_core(m & ~s), m)
+        miss = criteria.share(criteria.core(m & ~s), m)
         missing.append(miss)
         views[c.id].update({"hull_iou": silhouette_iou(s, m), "uncovered": miss})
     summary["uncovered_max"] = float(max(missing))
@@ -413,19 +164,23 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
         ys = h_all.grid.origin[1] + (idx[:, 1] + 0.5) * h_all.grid.voxel_size
         summary["hull_top_m"] = float(ys.max() + 0.5 * h_all.grid.voxel_size)
         summary["hull_bottom_m"] = float(ys.min() - 0.5 * h_all.grid.voxel_size)
+    return h_all, missing
 
-    # ---- subjects cut by the frame
+
+def _cut_by_frame(cameras, frame: _Frame, h_all, views, summary) -> list:
+    """Subjects cut by the frame: the share beyond each touched border and the body height there."""
+    out = []
     top_m = summary.get("hull_top_m")
-    for i, (c, m) in enumerate(zip(cameras, masks)):
-        if c.id not in cut:
+    for i, c in enumerate(cameras):
+        if c.id not in frame.cut:
             continue
-        ps = _render(h_all, [pad_cams[i]])[0]
-        t0, l0 = offsets[i]
+        ps = criteria.render(h_all, [frame.cams[i]])[0]
+        t0, l0 = frame.offsets[i]
         strips = {"top": ps[:t0], "bottom": ps[t0 + c.height:], "left": ps[:, :l0], "right": ps[:, l0 + c.width:]}
         total = max(int(ps.sum()), 1)
-        for b in cut[c.id]:
+        for b in frame.cut[c.id]:
             lost = float(strips[b].sum() / total)
-            level = _cut_level(h_all, c, b)
+            level = criteria.cut_level(h_all, c, b)
             frac = None if (level is None or not top_m) else level / top_m
             at = "" if frac is None else (f" at {body_level(frac)} ({level:.2f} m, {frac:.0%} of the height)"
                                           if b in ("top", "bottom") else f" at the height of {body_level(frac)}")
@@ -435,135 +190,196 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
             else:
                 sev = "unusable" if lost >= CUT_UNUSABLE_SHARE else "doubtful" if lost >= CUT_NOTE_SHARE else "note"
                 thr = CUT_UNUSABLE_SHARE if sev == "unusable" else CUT_NOTE_SHARE
-            add("cut_by_frame", sev, f"the subject {'is cut by' if sev != 'note' else 'touches'} the {b} border{at}: "
+            out.append(_reason(
+                "cut_by_frame", sev, f"the subject {'is cut by' if sev != 'note' else 'touches'} the {b} border{at}: "
                 f"{views[c.id]['border_px'][b]} px on the border, {lost:.1%} of the subject outside the frame",
                 view=c.id, value=lost, threshold=thr, border=b, border_px=views[c.id]["border_px"][b],
-                level_m=level, level_fraction=frac, level_name=None if frac is None else body_level(frac))
+                level_m=level, level_fraction=frac, level_name=None if frac is None else body_level(frac)))
+    return out
 
-    # ---- consistency: leave one out
-    h_free = h_all
-    if n >= MIN_VIEWS:
-        rest, loo_sil, loo_hulls = [], [], []
-        for i, c in enumerate(cameras):
-            others = [j for j in range(n) if j != i]
-            h_i, _ = _carve([pad_cams[j] for j in others], [pad_masks[j] for j in others], resolution, margin_px)
-            S = _render(h_i, cameras)
-            loo_sil.append(S[i])
-            loo_hulls.append(h_i)
-            miss_o = [_share(_core(own[j] & ~S[j]), own[j]) for j in others]
-            rest.append(float(max(miss_o)))
-            views[c.id].update({
-                "loo_iou": silhouette_iou(S[i], own[i]),
-                "loo_uncovered": _share(_core(own[i] & ~S[i]), own[i]),
-                "loo_excess": _share(_core(S[i] & ~own[i]), own[i]),
-                "others_uncovered_without": rest[-1]})
-        worst = float(max(missing))
-        # The culprit: the view whose removal leaves the others most consistent; among near ties
-        # (opposite views of a 4-view set explain each other), the one whose own mask is covered.
-        order = sorted(range(n), key=lambda i: (round(rest[i], 3), missing[i]))
-        k = order[0]
-        alt = [cameras[i].id for i in order[1:] if rest[i] <= rest[k] + 0.005]
-        explained = worst >= EXPLAINED_MIN and rest[k] <= EXPLAINED_RATIO * worst
-        summary.update({"culprit": cameras[k].id if explained else None, "uncovered_without_culprit": rest[k]})
-        h_free = loo_hulls[k] if explained else h_all
-        if explained:
-            vid = cameras[k].id
-            others_max = max(missing[j] for j in range(n) if j != k)
-            sev = "unusable" if worst >= UNUSABLE_MISSING else "doubtful"
-            also = f" (or {', '.join(alt)}: they explain each other)" if alt else ""
-            det = {"uncovered_without": rest[k], "own_uncovered": missing[k], "others_uncovered": others_max,
-                   "loo_iou": views[vid]["loo_iou"], "loo_excess": views[vid]["loo_excess"], "also_possible": alt}
-            if missing[k] >= OWN_MISSING and others_max >= OWN_MISSING:
-                off = camera_offset(loo_sil[k], own[k], cameras[k])
-                shift = float(np.hypot(*off["shift_px"]))
-                bad_cam = shift >= CAMERA_UNUSABLE_PX or worst >= CAMERA_UNUSABLE_MISSING
-                det.update({"offset": off, "shift_px": shift})
-                if off["iou_after"] >= 0.5:
-                    how = (f"their hull matches this mask only after turning the camera by about "
-                           f"{off['rotation_deg']:.1f} degrees (pan {off['pan_deg']:.1f}, tilt {off['tilt_deg']:.1f}, "
-                           f"roll {off['roll_deg']:.0f}; IoU {off['iou_before']:.2f} -> {off['iou_after']:.2f})")
-                else:
-                    bad_cam = True
-                    how = (f"no shift or roll of up to {MAX_SHIFT_PX} px / {MAX_ROLL_DEG:.0f} degrees lays this mask on "
-                           f"their hull (IoU {off['iou_after']:.2f}): the camera is far off, or looks elsewhere")
-                add("camera_misaligned", "unusable" if bad_cam else "doubtful",
-                    f"the camera disagrees with the other views: {how}; {worst:.1%} of a silhouette is carved away{also}",
-                    view=vid, value=shift, threshold=CAMERA_UNUSABLE_PX, rotation_deg=off["rotation_deg"],
-                    uncovered=worst, **det)
-            elif missing[k] < OWN_MISSING:
-                hit = cameras[int(np.argmax(missing))].id
-                add("mask_lacks_part", sev,
-                    f"the mask lacks what the other views show: it carves {worst:.1%} of {hit}'s silhouette away "
-                    f"({rest[k]:.1%} without it){also}",
-                    view=vid, value=worst, threshold=UNUSABLE_MISSING if sev == "unusable" else EXPLAINED_MIN,
-                    **det)
-            else:
-                # The hull is an intersection: what the other views rule out never reaches it.
-                add("mask_extra_region", "doubtful",
-                    f"the mask holds a region ({missing[k]:.1%} of it) that the other views rule out (the hull drops "
-                    f"it; the colour stage may not){also}",
-                    view=vid, value=missing[k], threshold=EXPLAINED_MIN, **det)
-        elif worst >= DISAGREE_DOUBTFUL:
-            bad = [cameras[i].id for i in range(n) if missing[i] >= DISAGREE_DOUBTFUL]
-            sev = "unusable" if worst >= UNUSABLE_MISSING else "doubtful"
-            add("views_disagree", sev,
-                f"no single hull explains the silhouettes: up to {worst:.1%} of a mask ({', '.join(bad)}) is carved "
-                "away by other views, and no one view is to blame (calibration or segmentation errors in several)",
-                view=cameras[int(np.argmax(missing))].id, value=worst,
-                threshold=UNUSABLE_MISSING if sev == "unusable" else DISAGREE_DOUBTFUL, views_affected=bad)
-    summary["hull_iou_min"] = float(min(v["hull_iou"] for v in views.values()))
 
-    # ---- views and their spread
-    # The subject's axis: the centre of the consistent hull (without the culprit, if one was found),
-    # else the point the optical axes meet.
-    centre = _hull_centre(h_free)
+def _leave_one_out(cameras, own, frame: _Frame, resolution, margin_px, views):
+    """The hull of the other views for each view in turn: the others' worst uncovered share without
+    it, its own silhouette through that hull, and the hull."""
+    n = len(cameras)
+    rest, loo_sil, loo_hulls = [], [], []
+    for i, c in enumerate(cameras):
+        others = [j for j in range(n) if j != i]
+        h_i, _ = criteria.carve([frame.cams[j] for j in others], [frame.masks[j] for j in others], resolution, margin_px)
+        S = criteria.render(h_i, cameras)
+        loo_sil.append(S[i])
+        loo_hulls.append(h_i)
+        miss_o = [criteria.share(criteria.core(own[j] & ~S[j]), own[j]) for j in others]
+        rest.append(float(max(miss_o)))
+        views[c.id].update({
+            "loo_iou": silhouette_iou(S[i], own[i]),
+            "loo_uncovered": criteria.share(criteria.core(own[i] & ~S[i]), own[i]),
+            "loo_excess": criteria.share(criteria.core(S[i] & ~own[i]), own[i]),
+            "others_uncovered_without": rest[-1]})
+    return rest, loo_sil, loo_hulls
+
+
+def _consistency(cameras, own, frame: _Frame, missing, h_all, resolution, margin_px, views, summary):
+    """Consistency, leave one out: the view whose removal explains the uncovered pixels, and how it
+    disagrees (a camera, a mask lacking a part, a mask with an extra region), or views that
+    disagree with no one to blame. Returns (reasons, the hull without the culprit)."""
+    n = len(cameras)
+    rest, loo_sil, loo_hulls = _leave_one_out(cameras, own, frame, resolution, margin_px, views)
+    worst = float(max(missing))
+    # The culprit: the view whose removal leaves the others most consistent; among near ties
+    # (opposite views of a 4-view set explain each other), the one whose own mask is covered.
+    order = sorted(range(n), key=lambda i: (round(rest[i], 3), missing[i]))
+    k = order[0]
+    alt = [cameras[i].id for i in order[1:] if rest[i] <= rest[k] + 0.005]
+    explained = worst >= EXPLAINED_MIN and rest[k] <= EXPLAINED_RATIO * worst
+    summary.update({"culprit": cameras[k].id if explained else None, "uncovered_without_culprit": rest[k]})
+    if not explained:
+        return _disagreement(cameras, missing, worst), h_all
+    vid = cameras[k].id
+    others_max = max(missing[j] for j in range(n) if j != k)
+    sev = "unusable" if worst >= UNUSABLE_MISSING else "doubtful"
+    also = f" (or {', '.join(alt)}: they explain each other)" if alt else ""
+    det = {"uncovered_without": rest[k], "own_uncovered": missing[k], "others_uncovered": others_max,
+           "loo_iou": views[vid]["loo_iou"], "loo_excess": views[vid]["loo_excess"], "also_possible": alt}
+    if missing[k] >= OWN_MISSING and others_max >= OWN_MISSING:
+        found = _camera_misaligned(loo_sil[k], own[k], cameras[k], worst, also, det)
+    elif missing[k] < OWN_MISSING:
+        hit = cameras[int(np.argmax(missing))].id
+        found = _reason("mask_lacks_part", sev,
+                        f"the mask lacks what the other views show: it carves {worst:.1%} of {hit}'s silhouette away "
+                        f"({rest[k]:.1%} without it){also}",
+                        view=vid, value=worst, threshold=UNUSABLE_MISSING if sev == "unusable" else EXPLAINED_MIN,
+                        **det)
+    else:
+        # The hull is an intersection: what the other views rule out never reaches it.
+        found = _reason("mask_extra_region", "doubtful",
+                        f"the mask holds a region ({missing[k]:.1%} of it) that the other views rule out (the hull drops "
+                        f"it; the colour stage may not){also}",
+                        view=vid, value=missing[k], threshold=EXPLAINED_MIN, **det)
+    return [found], loo_hulls[k]
+
+
+def _camera_misaligned(sil, mask, cam, worst, also, det) -> Reason:
+    """Camera offset: the culprit's mask and the others' hull both uncovered; re-registering the view
+    (``sil``, the others' hull through it, against its ``mask``) gives the camera's error."""
+    off = camera_offset(sil, mask, cam)
+    shift = float(np.hypot(*off["shift_px"]))
+    bad_cam = shift >= CAMERA_UNUSABLE_PX or worst >= CAMERA_UNUSABLE_MISSING
+    det.update({"offset": off, "shift_px": shift})
+    if off["iou_after"] >= 0.5:
+        how = (f"their hull matches this mask only after turning the camera by about "
+               f"{off['rotation_deg']:.1f} degrees (pan {off['pan_deg']:.1f}, tilt {off['tilt_deg']:.1f}, "
+               f"roll {off['roll_deg']:.0f}; IoU {off['iou_before']:.2f} -> {off['iou_after']:.2f})")
+    else:
+        bad_cam = True
+        how = (f"no shift or roll of up to {MAX_SHIFT_PX} px / {MAX_ROLL_DEG:.0f} degrees lays this mask on "
+               f"their hull (IoU {off['iou_after']:.2f}): the camera is far off, or looks elsewhere")
+    return _reason("camera_misaligned", "unusable" if bad_cam else "doubtful",
+                   f"the camera disagrees with the other views: {how}; {worst:.1%} of a silhouette is carved away{also}",
+                   view=cam.id, value=shift, threshold=CAMERA_UNUSABLE_PX, rotation_deg=off["rotation_deg"],
+                   uncovered=worst, **det)
+
+
+def _disagreement(cameras, missing, worst) -> list:
+    """Uncovered pixels that no single view explains: the views disagree."""
+    if worst < DISAGREE_DOUBTFUL:
+        return []
+    n = len(cameras)
+    bad = [cameras[i].id for i in range(n) if missing[i] >= DISAGREE_DOUBTFUL]
+    sev = "unusable" if worst >= UNUSABLE_MISSING else "doubtful"
+    return [_reason(
+        "views_disagree", sev,
+        f"no single hull explains the silhouettes: up to {worst:.1%} of a mask ({', '.join(bad)}) is carved "
+        "away by other views, and no one view is to blame (calibration or segmentation errors in several)",
+        view=cameras[int(np.argmax(missing))].id, value=worst,
+        threshold=UNUSABLE_MISSING if sev == "unusable" else DISAGREE_DOUBTFUL, views_affected=bad)]
+
+
+def _views_and_spread(cameras, h_free, views, summary) -> list:
+    """Views and their spread: how many, and the gaps between their azimuths about the subject's
+    axis (the centre of the consistent hull, else the point the optical axes meet)."""
+    n = len(cameras)
+    out = []
+    centre = criteria.hull_centre(h_free)
     if centre is None:
-        centre = _axis_centre(cameras)
+        centre = criteria.axis_centre(cameras)
     spread = view_spread(cameras, centre)
     for c, a in zip(cameras, spread["azimuths_deg"]):
         views[c.id]["azimuth_deg"] = a
     summary.update({k: v for k, v in spread.items() if k != "azimuths_deg"})
     if n < MIN_VIEWS:
-        add_view("too_few_views", "unusable", f"{n} view{'s' if n != 1 else ''}: a hull needs at least {MIN_VIEWS} "
-            "(two views carve a prism, not a body)", value=n, threshold=MIN_VIEWS)
+        out.append(_reason("too_few_views", "unusable", f"{n} view{'s' if n != 1 else ''}: a hull needs at least "
+                           f"{MIN_VIEWS} (two views carve a prism, not a body)", value=n, threshold=MIN_VIEWS))
     else:
         if spread["max_gap_deg"] > MAX_AZIMUTH_GAP_DEG:
-            add_view("views_one_sided", "doubtful", f"the views leave a gap of {spread['max_gap_deg']:.0f} degrees around "
-                "the subject: one side is never seen", value=spread["max_gap_deg"], threshold=MAX_AZIMUTH_GAP_DEG)
+            out.append(_reason("views_one_sided", "doubtful", f"the views leave a gap of {spread['max_gap_deg']:.0f} "
+                               "degrees around the subject: one side is never seen", value=spread["max_gap_deg"],
+                               threshold=MAX_AZIMUTH_GAP_DEG))
         if spread["max_direction_gap_deg"] > MAX_DIRECTION_GAP_DEG:
-            add_view("few_directions", "doubtful", f"the view directions (modulo 180 degrees: opposite views see the same "
+            out.append(_reason(
+                "few_directions", "doubtful", f"the view directions (modulo 180 degrees: opposite views see the same "
                 f"outline) leave a gap of {spread['max_direction_gap_deg']:.0f} degrees: limbs may join the torso "
-                "in the hull", value=spread["max_direction_gap_deg"], threshold=MAX_DIRECTION_GAP_DEG)
+                "in the hull", value=spread["max_direction_gap_deg"], threshold=MAX_DIRECTION_GAP_DEG))
+    return out
 
-    # ---- pose and self-occlusion (on the all-view hull, when the data carve a consistent one)
+
+def _pose(h_all, cameras, views, summary) -> list:
+    """Pose and self-occlusion: the pose stage on the all-view hull (a refusal is doubtful), and
+    the share of views in which each forearm stands clear of the torso."""
+    out = []
+    sk = pipeline.pose_stage(h_all.occupancy, h_all.grid).skeleton
+    if isinstance(sk, SkeletonError):
+        summary["pose"] = f"{sk.part}: {sk.expected}"
+        out.append(_reason("pose_refused", "doubtful", f"the pose stage cannot read the hull as one standing person: "
+                           f"{sk.part}: {sk.expected} (self-occlusion, or limbs that no view separates)", value=None,
+                           part=sk.part, expected=sk.expected))
+        return out
+    summary["pose"] = "ok"
+    clear = arm_clearance(sk.joints, sk.forward, cameras)
+    for vid, row in clear.items():
+        views[vid]["forearm_clear"] = row
+    for side, name in (("l", "left"), ("r", "right")):
+        vals = [row[side] for row in clear.values() if side in row]
+        if not vals:
+            continue
+        share = float(np.mean(vals))
+        summary[f"{name}_forearm_clear_share"] = share
+        if share < MIN_ARM_CLEAR_SHARE:
+            out.append(_reason("arm_hidden", "doubtful", f"the {name} forearm is clear of the torso in {sum(vals)} of "
+                               f"{len(vals)} views: it merges with the torso in most views (self-occlusion)",
+                               value=share, threshold=MIN_ARM_CLEAR_SHARE, side=name))
+    return out
+
+
+# ---------------------------------------------------------------- the check
+def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px: int = 0, pose: bool = True) -> CheckResult:
+    """Judge a set of views: ``cameras`` (list of :class:`Camera`) and their silhouettes ``masks``
+    ((H, W) bool each, as the pipeline would carve them). ``margin_px`` grows the silhouettes
+    before carving, as the pipeline does for a rough calibration. Pure: reads and writes no file.
+    """
+    cameras, masks = list(cameras), [np.asarray(m, bool) for m in masks]
+    n = len(cameras)
+    if n == 0 or len(masks) != n:
+        raise ValueError("need one mask per camera and at least one view")
+    views = {c.id: {"mask_px": int(m.sum())} for c, m in zip(cameras, masks)}
+    summary: dict = {"views": n, "resolution": resolution, "margin_px": margin_px}
+    frame = _frame(cameras, masks, views)
+    own = masks  # compared with the masks as given (a margin grows only what is carved)
+    h_all, missing = _hull_of_all(cameras, own, frame, resolution, margin_px, views, summary)
+    reasons = _cut_by_frame(cameras, frame, h_all, views, summary)
+    h_free = h_all
+    if n >= MIN_VIEWS:
+        found, h_free = _consistency(cameras, own, frame, missing, h_all, resolution, margin_px, views, summary)
+        reasons += found
+    summary["hull_iou_min"] = float(min(v["hull_iou"] for v in views.values()))
+    # The subject's axis: the consistent hull's (without the culprit, if one was found).
+    view_reasons = _views_and_spread(cameras, h_free, views, summary)
+    # Pose and self-occlusion, on the all-view hull, when the data carve a consistent one.
     blocking = any(r.severity == "unusable" and r.code != "cut_by_frame" for r in reasons)
     if pose and n >= MIN_VIEWS and h_all is not None and h_all.occupancy.any() and not blocking:
-        _, _, sk, _ = cli.pose_stage(h_all.occupancy, h_all.grid)
-        from avatar_steps.skeleton import SkeletonError
-
-        if isinstance(sk, SkeletonError):
-            summary["pose"] = f"{sk.part}: {sk.expected}"
-            add("pose_refused", "doubtful", f"the pose stage cannot read the hull as one standing person: "
-                f"{sk.part}: {sk.expected} (self-occlusion, or limbs that no view separates)", value=None,
-                part=sk.part, expected=sk.expected)
-        else:
-            summary["pose"] = "ok"
-            clear = arm_clearance(sk.joints, sk.forward, cameras)
-            for vid, row in clear.items():
-                views[vid]["forearm_clear"] = row
-            for side, name in (("l", "left"), ("r", "right")):
-                vals = [row[side] for row in clear.values() if side in row]
-                if not vals:
-                    continue
-                share = float(np.mean(vals))
-                summary[f"{name}_forearm_clear_share"] = share
-                if share < MIN_ARM_CLEAR_SHARE:
-                    add("arm_hidden", "doubtful", f"the {name} forearm is clear of the torso in {sum(vals)} of "
-                        f"{len(vals)} views: it merges with the torso in most views (self-occlusion)",
-                        value=share, threshold=MIN_ARM_CLEAR_SHARE, side=name)
+        reasons += _pose(h_all, cameras, views, summary)
     elif pose:
         summary["pose"] = "not run (too few views, or no consistent hull)"
-
     reasons[:0] = view_reasons
     sev = {r.severity for r in reasons}  # "note": reported, the verdict unchanged
     verdict = "unusable" if "unusable" in sev else "doubtful" if "doubtful" in sev else "good"
@@ -573,20 +389,14 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
 def check_folder(path, views: int | None = None, resolution: int = CHECK_RESOLUTION, margin_px: int = 0,
                  threshold: float | None = None) -> CheckResult:
     """Check a dataset folder as the pipeline would read it: masks given or segmented against the
-    plates (``cli.segment_views``), cameras given or roughly calibrated (``cli.dataset_cameras``),
-    ``views`` of them taken evenly. Bad input raises :class:`InputError` as every stage does."""
-    from types import SimpleNamespace
-
-    from avatar_steps import cli, io
-    from avatar_steps.silhouette import SegmentParams
-
-    ds = io.Dataset(path)
-    params = SegmentParams() if threshold is None else SegmentParams(threshold=threshold,
-                                                                    lightness_weight=SegmentParams().lightness_weight)
-    stub = [SimpleNamespace(id=v, width=w, height=h) for v, w, h in cli.view_sizes(ds)]
-    all_masks = cli.segment_views(ds, stub, params)
-    cams_all, _ = cli.dataset_cameras(ds, all_masks)
-    idx = io.select_views(len(cams_all), views)
+    plates (``dataset.segment_views``), cameras given or roughly calibrated
+    (``dataset.dataset_cameras``), ``views`` of them taken evenly. Bad input raises
+    :class:`InputError` as every stage does."""
+    ds = dataset.Dataset(path)
+    params = dataset.segment_params(threshold)
+    all_masks = dataset.segment_views(ds, dataset.view_stubs(ds), params)
+    cams_all, _ = dataset.dataset_cameras(ds, all_masks)
+    idx = dataset.select_views(len(cams_all), views)
     res = check_dataset([cams_all[i] for i in idx], [all_masks[i] for i in idx], resolution, margin_px)
     res.summary["dataset"] = ds.name
     return res

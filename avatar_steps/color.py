@@ -17,6 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from avatar_steps.mapping import harmonic_fill
+from avatar_steps.reference import silhouette_iou
+from avatar_steps.render import MeshRenderer, vertex_normals
+
 
 def vertex_colors(vertices, faces, cameras, images, masks, edge_px: float = 6.0, power: float = 2.0,
                   depth_tol: float = 0.01):
@@ -25,9 +29,6 @@ def vertex_colors(vertices, faces, cameras, images, masks, edge_px: float = 6.0,
     ``images``: (H, W, 3) uint8 per camera; ``masks``: the subject's silhouettes.
     """
     import cv2
-
-    from avatar_steps.mapping import harmonic_fill
-    from avatar_steps.render import MeshRenderer, vertex_normals
 
     n = len(vertices)
     normals = vertex_normals(vertices, faces)
@@ -73,16 +74,13 @@ def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
 
 
 def compare_views(vertices, faces, colors, cameras, images, plates, masks) -> list:
-    """For each view: (PSNR over the union of both silhouettes, silhouette IoU) of the coloured
-    avatar rendered over the plate against the image."""
-    from avatar_steps.reference import silhouette_iou
-    from avatar_steps.render import MeshRenderer
-
+    """For each view: (PSNR over the union of both silhouettes, PSNR over the subject's pixels
+    ``masks``, silhouette IoU) of the coloured avatar rendered over the plate against the image."""
     r = MeshRenderer(vertices, faces, colors)
     out = []
     for cam, img, plate, m in zip(cameras, images, plates, masks):
         g = r.render(cam, shade=False)
         comp = np.where(g.mask[..., None], g.rgb, plate)
-        out.append((psnr(comp, img, g.mask | m), silhouette_iou(g.mask, m)))
+        out.append((psnr(comp, img, g.mask | m), psnr(comp, img, m), silhouette_iou(g.mask, m)))
     r.release()
     return out

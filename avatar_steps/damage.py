@@ -1,6 +1,6 @@
 """Synthetic datasets damaged on purpose, to calibrate and test the input check (``check``).
 
-Each function edits a copy of a rendered dataset folder (CONVENTIONS.md) in place and returns a
+Each function edits a copy of a rendered dataset folder (docs/conventions.md) in place and returns a
 short description of what it did. The damages are the failures a capture really has: a
 segmentation that loses a limb (the limb painted over by the background plate, so that the
 segmented mask lacks it), a camera whose orientation is off, a frame that cuts the subject, too
@@ -18,6 +18,8 @@ import numpy as np
 import yaml
 
 from avatar_steps import io
+from avatar_steps.dataset import Dataset, select_views
+from avatar_steps.render import MeshRenderer
 
 
 def copy_dataset(src, dst) -> Path:
@@ -43,8 +45,6 @@ def _write_like(path: Path, img: np.ndarray) -> None:
 def part_pixels(root, view: str, parts) -> np.ndarray:
     """(H, W) bool: the pixels of view ``view`` where one of the body ``parts`` (names of
     ``body.PARTS``) is the front surface, rendered from the true mesh and part labels of gt/."""
-    from avatar_steps.render import MeshRenderer
-
     root = Path(root)
     V, F, _, _ = io.read_mesh(root / "gt" / "mesh.ply")
     info = io.read_json(root / "gt" / "parts.json")
@@ -67,7 +67,7 @@ def paint_out_parts(root, view: str, parts=("l_upperarm", "l_forearm", "l_hand")
     sel = part_pixels(root, view, parts)
     if grow_px:
         sel = cv2.dilate(sel.astype(np.uint8), np.ones((2 * grow_px + 1,) * 2, np.uint8)) > 0
-    ds = io.Dataset(root)
+    ds = Dataset(root)
     ip, bp = ds.image_path(view), ds.background_path(view)
     img, plate = io.read_image(ip), io.read_image(bp)
     img[sel] = plate[sel]
@@ -100,7 +100,7 @@ def rotate_camera(root, view: str, deg: float, axis: str = "y") -> dict:
 
 def _crop_view(root: Path, view: str, top: int, bottom: int) -> None:
     """Keep rows top .. bottom - 1 of every image of one view; K's principal point follows."""
-    ds = io.Dataset(root)
+    ds = Dataset(root)
     paths = [ds.image_path(view), ds.background_path(view), root / "gt" / "masks" / f"{view}.png"]
     if ds.mask_path(view) is not None:
         paths.append(ds.mask_path(view))
@@ -149,7 +149,7 @@ def keep_views(root, count: int) -> dict:
     """Keep ``count`` views taken evenly (dataset.yaml's view list; the cameras stay listed)."""
     root = Path(root)
     meta = yaml.safe_load((root / "dataset.yaml").read_text())
-    idx = io.select_views(len(meta["views"]), count)
+    idx = select_views(len(meta["views"]), count)
     meta["views"] = [meta["views"][i] for i in idx]
     if "turntable" in meta:
         meta["turntable"]["angles_deg"] = [meta["turntable"]["angles_deg"][i] for i in idx]
@@ -161,7 +161,7 @@ def add_object(root, view: str, size_px=(36, 44), color=(60, 50, 40)) -> dict:
     """Paint an object into one view's image that is not in its plate (a bag on the floor against
     the subject's feet): the segmented mask gains a region that no other view sees."""
     root = Path(root)
-    ds = io.Dataset(root)
+    ds = Dataset(root)
     m = io.read_mask(root / "gt" / "masks" / f"{view}.png")
     ys, xs = np.nonzero(m)
     bottom = int(ys.max())

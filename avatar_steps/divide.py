@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from avatar_steps.render import MeshRenderer
+
 
 def label_points(points: np.ndarray, ref_vertices: np.ndarray, ref_parts: np.ndarray) -> np.ndarray:
     """Part of the nearest reference vertex for each point (N, 3) -> (N,) int."""
@@ -28,8 +30,6 @@ def subject_part_maps(cameras, masks, hull_vertices, hull_faces, hull_parts) -> 
     """Per view, an (H, W) int8 map: the body part of each silhouette pixel, -1 outside."""
     import cv2
     from scipy.ndimage import distance_transform_edt
-
-    from avatar_steps.render import MeshRenderer
 
     r = MeshRenderer(hull_vertices, hull_faces, labels=hull_parts)
     out = []

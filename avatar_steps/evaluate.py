@@ -56,7 +56,8 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 
     return np.einsum("nk,nkd->nd", w, tri[f])
 
 
-def _distance_to(vertices, faces, points) -> np.ndarray:
+def distance_to(vertices, faces, points) -> np.ndarray:
+    """(n,) float64: each point's exact distance (metres) to the mesh's nearest triangle, with Open3D."""
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
@@ -76,8 +77,8 @@ def surface_metrics(vertices, faces, truth_vertices, truth_faces, n: int = 100_0
     """
     a = sample_surface(vertices, faces, n, seed)
     b = sample_surface(truth_vertices, truth_faces, n, seed + 1)
-    d_ab = _distance_to(truth_vertices, truth_faces, a)  # mesh -> truth (precision)
-    d_ba = _distance_to(vertices, faces, b)              # truth -> mesh (recall)
+    d_ab = distance_to(truth_vertices, truth_faces, a)  # mesh -> truth (precision)
+    d_ba = distance_to(vertices, faces, b)              # truth -> mesh (recall)
     d = np.concatenate([d_ab, d_ba])
     p, r = float((d_ab < threshold).mean()), float((d_ba < threshold).mean())
     return {

@@ -1,6 +1,6 @@
 """The animatable avatar: a skinned glTF 2.0 binary (Y up, metres), written with pygltflib.
 
-The skeleton is the HAnim one of CONVENTIONS.md, its joints at the avatar's own
+The skeleton is the HAnim one of docs/conventions.md, its joints at the avatar's own
 (aligned) joint positions, which are the bind pose: each joint node carries its
 offset from its parent and no rotation, and each inverse bind matrix is the
 translation by minus the joint's position. The hierarchy follows the reference
@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from avatar_steps import body as body_mod
+from avatar_steps.io import atomic_path
+from avatar_steps.render import vertex_normals
 
 JOINT_ORDER = ["HumanoidRoot", "sacroiliac", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle",
                "vl1", "vc7", "skullbase", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist"]
@@ -26,7 +28,8 @@ JOINT_ORDER = ["HumanoidRoot", "sacroiliac", "l_hip", "l_knee", "l_ankle", "r_hi
 
 def hanim_of_bones() -> np.ndarray:
     """For every MakeHuman bone, the index in :data:`JOINT_ORDER` of the HAnim joint that moves it."""
-    names, parents, _, _ = body_mod._rig()
+    rig = body_mod.rig()
+    names, parents = rig.names, rig.parents
     bone_to_joint = {b: JOINT_ORDER.index(h) for h, b in body_mod.HANIM_TO_BONE.items()}
     out = np.zeros(len(names), int)
     for i, n in enumerate(names):
@@ -39,7 +42,8 @@ def hanim_of_bones() -> np.ndarray:
 
 def hanim_parents() -> dict:
     """Parent joint of each HAnim joint, from the rig; HumanoidRoot is the root above sacroiliac."""
-    names, parents, _, _ = body_mod._rig()
+    rig = body_mod.rig()
+    names, parents = rig.names, rig.parents
     idx = {n: i for i, n in enumerate(names)}
     of_bone = hanim_of_bones()
     out = {"HumanoidRoot": None, "sacroiliac": "HumanoidRoot"}
@@ -60,7 +64,7 @@ def skin_weights(map_faces=None, map_bary=None, k: int = 4) -> tuple[np.ndarray,
     for j in range(len(JOINT_ORDER)):
         J[:, j] = W[:, of_bone == j].sum(axis=1)
     if map_faces is not None:
-        tri = body_mod._rig()[2][map_faces]
+        tri = body_mod.rig().faces[map_faces]
         J = np.einsum("nk,nkj->nj", map_bary, J[tri])
     top = np.argsort(-J, axis=1)[:, :k]
     w = np.take_along_axis(J, top, axis=1)
@@ -83,9 +87,6 @@ class SkinnedAvatar:
 def write_glb(path, av: SkinnedAvatar) -> None:
     """Write ``av`` as a skinned glTF 2.0 binary (.glb) through pygltflib, atomically."""
     import pygltflib as g
-
-    from avatar_steps.io import atomic_path
-    from avatar_steps.render import vertex_normals
 
     V = av.vertices.astype(np.float32)
     N = vertex_normals(av.vertices, av.faces).astype(np.float32)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from avatar_steps.hull import Grid
+from avatar_steps.render import MeshRenderer
 
 
 def _plt():
@@ -109,7 +110,6 @@ def side_by_side(top: list, bottom: list, labels: list, path, title: str = "",
 def error_map(vertices, faces, distance_m, cameras, path, title: str = "", vmax_m: float = 0.03) -> None:
     """The avatar coloured by each vertex's distance to the truth (mm), rendered from each camera."""
     plt = _plt()
-    from avatar_steps.render import MeshRenderer
 
     cmap = plt.get_cmap("viridis")
     colors = cmap(np.clip(distance_m / vmax_m, 0, 1))[:, :3]

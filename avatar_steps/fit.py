@@ -35,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from avatar_steps import body as body_mod
 from avatar_steps.cameras import Camera
-from avatar_steps.mapping import _sample, silhouette_fields
+from avatar_steps.mapping import outline_moves, sample_image, silhouette_fields
 
 # Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
 # skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
@@ -185,9 +185,9 @@ class _Problem:
         for cam, (d_out, gx, gy, q, n) in zip(self.cams, self.fields):
             uv, Jp = _projection_jacobian(cam, V)
             # Body outside the mask: the outside distance at every projected vertex.
-            res.append(_sample(d_out, uv))
+            res.append(sample_image(d_out, uv))
             if J is not None:
-                gvec = np.stack([_sample(gx, uv), _sample(gy, uv)], axis=1)
+                gvec = np.stack([sample_image(gx, uv), sample_image(gy, uv)], axis=1)
                 jac.append(np.einsum("na,nab,nbp->np", gvec, Jp, J))
             # Mask not covered: each outline pixel to its nearest projected vertex, along the normal.
             if len(q):
@@ -346,7 +346,11 @@ def hull_distance(occupancy: np.ndarray, origin, voxel_size: float, max_cells: i
     return d, np.stack(np.gradient(d, voxel_size), axis=-1), np.asarray(origin, float), float(voxel_size)
 
 
-def _trilinear(field: np.ndarray, X: np.ndarray, origin, voxel_size) -> np.ndarray:
+def trilinear(field: np.ndarray, X: np.ndarray, origin, voxel_size) -> np.ndarray:
+    """A voxel field (nx, ny, nz[, C]) interpolated trilinearly at the world points X (n, 3).
+
+    ``origin``: the outer corner of voxel (0, 0, 0); ``voxel_size``: the cell side. Returns
+    (n,) or (n, C); points outside the grid take the nearest border value."""
     from scipy.ndimage import map_coordinates
 
     c = ((X - origin) / voxel_size - 0.5).T  # voxel centres at integer coordinates
@@ -371,8 +375,6 @@ def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int =
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    from avatar_steps import mapping
-
     V = np.asarray(vertices, float).copy()
     n = len(V)
     L = mesh_laplacian(faces, n)
@@ -380,7 +382,7 @@ def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int =
     fields = silhouette_fields(masks) if fields is None else fields
     hd = hull_distance(*hull) if hull is not None else None
     for _ in range(iterations):
-        A3, b3 = mapping.outline_moves(V, faces, cameras, fields, band_px, max_step_px, deadband_px)
+        A3, b3 = outline_moves(V, faces, cameras, fields, band_px, max_step_px, deadband_px)
         moved = np.trace(A3, axis1=1, axis2=2) > 0
         if not moved.any():
             break
@@ -391,10 +393,10 @@ def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int =
         V += lu.solve(d * moved[:, None])
         if hd is not None:
             dist, grad, origin, vs = hd
-            out = _trilinear(dist, V, origin, vs)
+            out = trilinear(dist, V, origin, vs)
             far = out > vs
             if far.any():
-                g = _trilinear(grad, V[far], origin, vs)
+                g = trilinear(grad, V[far], origin, vs)
                 g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)
                 V[far] -= (out[far] - vs)[:, None] * g
     return V
@@ -425,7 +427,7 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
     if reference is not None and reference.map_faces is not None:
         V, F = reference.follow(res.vertices), reference.faces
     else:
-        V, F = res.vertices, body_mod._rig()[2]
+        V, F = res.vertices, body_mod.rig().faces
     t = time.perf_counter()
     if freeform > 0:
         V = refine_surface(V, F, cameras, masks, hull, freeform, fields=fields)

@@ -261,62 +261,6 @@ def write_mask(path, mask: np.ndarray) -> None:
     write_png(path, np.where(mask, 255, 0).astype(np.uint8))
 
 
-# ---------------------------------------------------------------- dataset folder
-class Dataset:
-    """A dataset folder (CONVENTIONS.md): ``dataset.yaml``, cameras, images, plates."""
-
-    def __init__(self, root):
-        self.root = Path(root)
-        require(self.root.is_dir(), self.root, "(folder)", "an existing dataset folder")
-        self.meta_path = self.root / "dataset.yaml"
-        self.meta = read_yaml(self.meta_path)
-        validate(self.meta, "dataset.schema.yaml", self.meta_path)
-        self.name = self.meta["name"]
-        self.view_ids = list(self.meta["views"])
-        for i, v in enumerate(self.view_ids):
-            require(bool(VIEW_ID.match(str(v))), self.meta_path, f"views[{i}]", "letters, digits, '_' and '-'")
-
-    def cameras(self) -> list[Camera]:
-        """The cameras of the listed views, in the order of ``dataset.yaml``."""
-        path = self.root / "cameras.json"
-        require(path.is_file(), path, "(file)",
-                "cameras.json (a captured set without it needs a calibration first)")
-        by_id = {c.id: c for c in read_cameras(path)}
-        for v in self.view_ids:
-            require(v in by_id, path, "views", f"a camera for view '{v}' listed in dataset.yaml")
-        return [by_id[v] for v in self.view_ids]
-
-    def image_path(self, vid: str) -> Path:
-        return _find_image(self.root / "images", vid)
-
-    def background_path(self, vid: str) -> Path | None:
-        try:
-            return _find_image(self.root / "backgrounds", vid)
-        except InputError:
-            return None
-
-    def mask_path(self, vid: str) -> Path | None:
-        p = self.root / "masks" / f"{vid}.png"
-        return p if p.is_file() else None
-
-
-def _find_image(folder: Path, vid: str) -> Path:
-    for ext in (".png", ".jpg", ".jpeg", ".PNG", ".JPG"):
-        p = folder / f"{vid}{ext}"
-        if p.is_file():
-            return p
-    raise InputError(folder / f"{vid}.png", "image", f"an image for view '{vid}' (PNG or JPEG)")
-
-
-def select_views(n_total: int, k: int | None) -> list[int]:
-    """Indices of ``k`` views taken evenly from ``n_total`` (all when ``k`` is None)."""
-    if k is None or k >= n_total:
-        return list(range(n_total))
-    if k < 1:
-        raise ValueError("at least one view is needed")
-    return sorted({int(round(i * n_total / k)) % n_total for i in range(k)})
-
-
 # ---------------------------------------------------------------- hull
 def write_npz(path, **arrays) -> None:
     """A compressed .npz that is byte-identical for identical arrays (fixed zip timestamps),

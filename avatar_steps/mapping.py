@@ -9,7 +9,7 @@ and u'_min(v')..u'_max(v'), the paper maps a reference point (u, v) to
                                                             u' = s_u (u - u_min(v)) + u'_min(v')
 
 The "+ 1" counts whole pixels: here the limits are the pixels' outer edges
-(centre -/+ 0.5, CONVENTIONS.md's pixel centres), so the edges of a part map
+(centre -/+ 0.5, docs/conventions.md's pixel centres), so the edges of a part map
 exactly onto the edges of the same part. The mapped point is unprojected at
 the depth of the vertex it came from (the paper's assumption that the viewer
 is far), and each vertex becomes the mean of its positions over the views that
@@ -22,6 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from avatar_steps.render import MeshRenderer
 
 
 @dataclass
@@ -230,7 +232,8 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
     return np.where(mask, -(d_in - 0.5), d_out - 0.5).astype(np.float32)
 
 
-def _sample(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+def sample_image(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """An image's values at pixel positions uv (n, 2), bilinear, the border replicated outside."""
     import cv2
 
     return cv2.remap(img, uv[:, 0].astype(np.float32).reshape(-1, 1), uv[:, 1].astype(np.float32).reshape(-1, 1),
@@ -256,8 +259,6 @@ def outline_moves(V, faces, cameras, fields, band_px: float = 2.0, max_step_px: 
     Returns (A (n, 3, 3), b (n, 3)): summed projectors normal to the lines of sight and their
     projected moves, so that the least-squares move of vertex i solves ``A[i] d = b[i]``.
     """
-    from avatar_steps.render import MeshRenderer
-
     n = len(V)
     normal_eq = np.zeros((n, 3, 3))
     rhs = np.zeros((n, 3))
@@ -268,7 +269,7 @@ def outline_moves(V, faces, cameras, fields, band_px: float = 2.0, max_step_px: 
         uv, z = cam.project(V)
         ok = (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] <= cam.width - 1) & (uv[:, 1] <= cam.height - 1)
         idx = np.nonzero(ok)[0]
-        o = _sample(own, uv[idx])
+        o = sample_image(own, uv[idx])
         near = np.abs(o) < band_px
         idx, o = idx[near], o[near]
         if len(idx) == 0:
@@ -281,8 +282,8 @@ def outline_moves(V, faces, cameras, fields, band_px: float = 2.0, max_step_px: 
         q = uv[idx]
         # The mesh's own outline distance is subtracted: a vertex just inside its own outline
         # is not asked to reach the silhouette's outline, only the outline itself is.
-        s = _sample(sdf, q) - o
-        gvec = np.stack([_sample(gx, q), _sample(gy, q)], axis=1)
+        s = sample_image(sdf, q) - o
+        gvec = np.stack([sample_image(gx, q), sample_image(gy, q)], axis=1)
         gn = np.linalg.norm(gvec, axis=1, keepdims=True)
         good = gn[:, 0] > 1e-3
         idx, q, s, gvec, gn = idx[good], q[good], s[good], gvec[good], gn[good]

@@ -22,6 +22,7 @@ from functools import lru_cache
 import numpy as np
 
 from avatar_steps import body as body_mod
+from avatar_steps.render import MeshRenderer
 
 # MakeHuman bone driven to each HAnim limb: bone -> (child bone whose head ends the segment,
 # HAnim joint at the bone's head, HAnim joint at the segment's end).
@@ -64,7 +65,7 @@ class Reference:
         """This mesh's vertices on a posed full-resolution Anny mesh."""
         if self.map_faces is None:
             return full_vertices
-        tri = body_mod._rig()[2][self.map_faces]
+        tri = body_mod.rig().faces[self.map_faces]
         return np.einsum("nk,nkd->nd", self.map_bary, full_vertices[tri])
 
 
@@ -97,7 +98,8 @@ def make_reference(shape=None, faces: int | None = None) -> Reference:
 def _make_reference(shape: tuple, faces: int | None) -> Reference:
     shape = list(shape)
     posed = body_mod.pose_body(shape)
-    _, _, tris, parts = body_mod._rig()
+    rig = body_mod.rig()
+    tris, parts = rig.faces, rig.parts
     V = posed.vertices
     if faces is None or faces >= len(tris):
         return Reference(shape, V, tris.copy(), clean_parts(tris, parts.copy()))
@@ -244,8 +246,6 @@ def render_views(vertices, faces, parts, cameras, nearest: bool = True) -> list:
 
     ``nearest``: also the nearest vertex per pixel (the stage's files keep it; the mapping
     itself needs only the parts and the depth)."""
-    from avatar_steps.render import MeshRenderer
-
     r = MeshRenderer(vertices, faces, PART_COLORS[parts], parts)
     out = []
     for cam in cameras:
@@ -258,8 +258,6 @@ def render_views(vertices, faces, parts, cameras, nearest: bool = True) -> list:
 
 def silhouettes(vertices, faces, cameras) -> list:
     """The mesh's silhouette (H, W) bool in every camera (one renderer, no per-pixel extras)."""
-    from avatar_steps.render import MeshRenderer
-
     r = MeshRenderer(vertices, faces)
     out = [r.render(cam, shade=False, need=("mask",)).mask for cam in cameras]
     r.release()

@@ -21,7 +21,8 @@ The generic reference skeleton (the Anny body's own, :data:`REFERENCE`, in
 fractions of the body height) then places the joints along each part's
 centroid curve by arc length from its free end (ankle up the leg, fingertip
 down the arm), so bent limbs keep their bone lengths. Units: metres, world
-frame, +Y up.
+frame, +Y up. The parts' finders and the curve geometry (lines, walks) are in
+:mod:`avatar_steps.limbs`; :func:`fit_skeleton` runs legs, torso and arms in turn.
 """
 
 from __future__ import annotations
@@ -30,7 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from avatar_steps import limbs
 from avatar_steps.hull import Grid
+from avatar_steps.limbs import UP, at_height, fit_line, path_index_after, smooth, split_point, walk
 from avatar_steps.slicing import Slices
 
 # The reference skeleton: Anny's neutral body (shape 0.5), rest pose, as fractions of its
@@ -70,7 +73,6 @@ LIMBS = [
 ]
 EVAL_JOINTS = ("HumanoidRoot", "skullbase", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r_ankle",
                "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist", "r_wrist")
-UP = np.array([0.0, 1.0, 0.0])
 
 
 class SkeletonError(ValueError):
@@ -92,56 +94,6 @@ class Skeleton:
     height: float
 
 
-def fit_line(points: np.ndarray, weights=None) -> tuple[np.ndarray, np.ndarray]:
-    """Total least squares line through (k, 3) points: (centroid, unit direction).
-
-    Minimises the sum of squared orthogonal distances (the first right
-    singular vector of the centred points). The direction's sign is arbitrary.
-    """
-    P = np.asarray(points, float)
-    w = np.ones(len(P)) if weights is None else np.asarray(weights, float)
-    c = (P * w[:, None]).sum(0) / w.sum()
-    _, _, vt = np.linalg.svd((P - c) * np.sqrt(w)[:, None], full_matrices=False)
-    return c, vt[0]
-
-
-def walk(curve: np.ndarray, distances, tail_direction=None) -> np.ndarray:
-    """Points at arc lengths ``distances`` along a polyline, extrapolated past its end.
-
-    Past the last point the walk continues along ``tail_direction`` (default:
-    the TLS direction of the curve's last third, pointing onwards).
-    """
-    seg = np.linalg.norm(np.diff(curve, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    if tail_direction is None:
-        k = max(2, len(curve) // 3)
-        _, d = fit_line(curve[-k:])
-        if np.dot(d, curve[-1] - curve[-k]) < 0:
-            d = -d
-        tail_direction = d
-    out = []
-    for s in np.atleast_1d(distances):
-        if s <= cum[-1]:
-            i = int(np.clip(np.searchsorted(cum, s) - 1, 0, len(seg) - 1))
-            t = (s - cum[i]) / max(seg[i], 1e-12)
-            out.append(curve[i] + t * (curve[i + 1] - curve[i]))
-        else:
-            out.append(curve[-1] + (s - cum[-1]) * tail_direction)
-    return np.array(out)
-
-
-def smooth(curve: np.ndarray, window: int) -> np.ndarray:
-    """Moving average along a (k, 3) curve, ends kept (shorter windows there)."""
-    if window <= 1 or len(curve) < 3:
-        return curve
-    h = window // 2
-    c = np.cumsum(np.vstack([np.zeros((1, 3)), curve]), axis=0)
-    idx = np.arange(len(curve))
-    lo = np.clip(idx - h, 0, len(curve))
-    hi = np.clip(idx + h + 1, 0, len(curve))
-    return (c[hi] - c[lo]) / (hi - lo)[:, None]
-
-
 class _UnionFind:
     def __init__(self, n):
         self.p = list(range(n))
@@ -159,18 +111,25 @@ class _UnionFind:
         return ra
 
 
-def _per_slice_centroids(sl: Slices, blobs) -> np.ndarray:
-    """Area-weighted centroid of the given blobs in each slice, ordered by slice (k, 3)."""
-    blobs = np.asarray(sorted(blobs, key=lambda b: sl.index[b]))
-    if len(blobs) == 0:
-        return np.zeros((0, 3))
-    idx = sl.index[blobs]
-    uniq, inv = np.unique(idx, return_inverse=True)
-    w = sl.area[blobs]
-    c = np.zeros((len(uniq), 3))
-    for k in range(3):
-        c[:, k] = np.bincount(inv, w * sl.centroid[blobs, k]) / np.bincount(inv, w)
-    return c
+@dataclass
+class _Trunk:
+    """The body's vertical frame and its trunk: the central chain of blobs from the crotch up to
+    the head top, where the arms join it and where the neck is."""
+
+    y_floor: float
+    y_crotch: float
+    y_top: float          # head top
+    H: float              # body height, floor to head top
+    chain: list           # blob ids, the crotch first
+    cj: np.ndarray        # their centroids (k, 3)
+    y_arm: float          # armpits
+    chest: list           # blobs just under the armpits
+    neck_i: int           # index in ``chain`` of the neck
+
+    def axis_at(self, y):
+        cj = self.cj
+        k = int(np.clip(np.searchsorted(cj[:, 1], y), 0, len(cj) - 1))
+        return np.array([cj[k, 0], y, cj[k, 2]])
 
 
 def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict | None = None) -> Skeleton:
@@ -181,6 +140,29 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     lying, too small). ``reference`` replaces :data:`REFERENCE` (calibration).
     """
     R = dict(REFERENCE if reference is None else reference)
+    vs = grid.voxel_size
+    j_floor, y_floor, H0 = _standing_body(occupancy, grid)
+    big = sl.area >= max(4e-4, 0.99 * vs ** 2)
+    crotch_blob, leg_blobs = _legs(sl, big, j_floor, y_floor, H0, vs)
+    leg_curves = [limbs.per_slice_centroids(sl, lb) for lb in leg_blobs]
+    trunk = _trunk(sl, big, grid, crotch_blob, y_floor, H0)
+    leg_curves, leg_blobs, F, Lv = _facing_and_sides(sl, big, trunk, leg_curves, leg_blobs, vs)
+    win = max(3, int(round(0.04 / vs)))
+    joints, parts, hip_lines = _fit_legs(trunk, leg_curves, F, Lv, vs, win, R)
+    torso_joints, torso_parts, centre, chest_left = _fit_torso(sl, trunk, hip_lines, F, Lv, R)
+    joints.update(torso_joints)
+    parts.update(torso_parts)
+    arm_joints, arm_parts = _fit_arms(occupancy, grid, sl, trunk, leg_blobs, centre, chest_left, win, R)
+    joints.update(arm_joints)
+    parts.update(arm_parts)
+    _check_proportions(joints, trunk.H, R)
+    boundaries = _boundaries(sl, joints, crotch_blob, trunk.chain, trunk.neck_i, trunk.y_arm, F)
+    return Skeleton(joints, LIMBS, boundaries, parts, F, trunk.H)
+
+
+def _standing_body(occupancy: np.ndarray, grid: Grid):
+    """The hull's lowest slice, floor height and height (j_floor, y_floor, H0); refuses a hull
+    that is empty, several bodies, too small or lying."""
     vs = grid.voxel_size
     if not occupancy.any():
         raise SkeletonError("hull", "a non-empty hull")
@@ -196,21 +178,22 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
         raise SkeletonError("body", f"a standing person at least 0.8 m tall (the hull is {H0:.2f} m high)")
     if H0 < 1.1 * width:
         raise SkeletonError("body", f"a standing, vertical body (the hull is {H0:.2f} m high but {width:.2f} m wide: lying?)")
-    big = sl.area >= max(4e-4, 0.99 * vs ** 2)
+    return ys[0], y_floor, H0
 
-    crotch_blob, leg_blobs = _legs(sl, big, ys[0], y_floor, H0, vs)
+
+def _trunk(sl: Slices, big, grid: Grid, crotch_blob: int, y_floor: float, H0: float) -> _Trunk:
+    """Torso and head: the central chain of blobs from the crotch up to the head top, its armpits,
+    chest and neck (the narrowest slice between shoulders and head top)."""
+    vs = grid.voxel_size
     y_crotch = sl.centroid[crotch_blob, 1]
-    leg_curves = [_per_slice_centroids(sl, lb) for lb in leg_blobs]
-
-    # ---- torso and head: the central chain of blobs from the crotch up to the head top
-    chain = _central_chain(sl, big, crotch_blob)
+    chain = limbs.central_chain(sl, big, crotch_blob)
     cj = np.array([sl.centroid[b] for b in chain])
     area = np.array([sl.area[b] for b in chain])
     y_top = grid.origin[1] + (sl.index[chain[-1]] + 1) * vs
     H = y_top - y_floor
     if H < 0.7 * H0 or H < 0.8:
         raise SkeletonError("head", "a head on top of the torso (the central part of the hull ends too low)")
-    y_arm = _armpit_height(sl, big, chain, y_crotch, y_floor, H)
+    y_arm = limbs.armpit_height(sl, big, chain, y_crotch, y_floor, H)
     lower = (cj[:, 1] > y_arm - 0.07 * H) & (cj[:, 1] < y_arm - 0.01 * H)
     if not lower.any():
         lower = cj[:, 1] < y_arm
@@ -222,10 +205,15 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     head_blobs = chain[neck_i:]
     if len(head_blobs) < 3:
         raise SkeletonError("head", "a head above the neck")
+    return _Trunk(y_floor, y_crotch, y_top, H, chain, cj, y_arm, chest, neck_i)
 
-    # ---- facing: the pelvis's cross-section, signed by the feet; left = up x forward
+
+def _facing_and_sides(sl: Slices, big, trunk: _Trunk, leg_curves, leg_blobs, vs: float):
+    """The facing F (the pelvis's cross-section, signed by the feet) and left Lv (up x F); the
+    legs' centroid curves and blobs reordered left leg first."""
+    y_floor, y_crotch, H = trunk.y_floor, trunk.y_crotch, trunk.H
     hips_xz = np.mean([c[-1] for c in leg_curves], axis=0)
-    pelvis = _central_blob(sl, big, y_crotch + 0.06 * H, hips_xz)
+    pelvis = limbs.central_blob(sl, big, y_crotch + 0.06 * H, hips_xz)
     foot_dir = np.zeros(3)
     for c in leg_curves:
         low = c[c[:, 1] <= c[0, 1] + 0.04 * H]
@@ -236,14 +224,19 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     if np.linalg.norm(foot_dir) < max(vs, 0.03):
         raise SkeletonError("feet", "feet that point forward, to tell front from back (the hull's feet are "
                             f"not resolved: {np.linalg.norm(foot_dir) * 100:.1f} cm of foot at a {vs * 100:.1f} cm voxel)")
-    F = _facing(sl, pelvis, foot_dir)
+    F = limbs.facing(sl, pelvis, foot_dir)
     Lv = np.cross(UP, F)
     mid = [c[len(c) // 2] for c in leg_curves]
     if np.dot(mid[0] - mid[1], Lv) < 0:
         leg_curves, leg_blobs = leg_curves[::-1], leg_blobs[::-1]
+    return leg_curves, leg_blobs, F, Lv
 
+
+def _fit_legs(trunk: _Trunk, leg_curves, F, Lv, vs: float, win: int, R: dict):
+    """Ankles, knees, hips, toe tips and the HumanoidRoot; the legs' parts; the thighs' centroid
+    lines at hip height (for the sacroiliac)."""
+    y_floor, y_crotch, H = trunk.y_floor, trunk.y_crotch, trunk.H
     joints, parts = {}, {}
-    win = max(3, int(round(0.04 / vs)))
     hip_y = y_floor + R["hip_height"] * H
     hip_lines = []
     for side, sgn, curve in (("l", 1.0, leg_curves[0]), ("r", -1.0, leg_curves[1])):
@@ -251,13 +244,13 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
         shin_pts = curve[(curve[:, 1] >= y_ank + 0.06 * H) & (curve[:, 1] <= y_ank + 0.18 * H)]
         if len(shin_pts) < 2:
             shin_pts = curve[curve[:, 1] >= y_ank]
-        ankle = _at_height(*fit_line(shin_pts), y_ank)
+        ankle = at_height(*fit_line(shin_pts), y_ank)
         thigh_pts = curve[curve[:, 1] >= y_crotch - 0.15 * H]
-        hip_line = _at_height(*fit_line(thigh_pts), hip_y)
+        hip_line = at_height(*fit_line(thigh_pts), hip_y)
         hip_lines.append(hip_line)
         hip = hip_line + F * R["hip_offset"][0] * H + sgn * Lv * R["hip_offset"][1] * H
         path = np.vstack([ankle, smooth(curve[curve[:, 1] > y_ank + 0.5 * vs], win)])
-        knee = _split_point(path, ankle, hip, R["shin"] / (R["shin"] + R["thigh"]))
+        knee = split_point(path, ankle, hip, R["shin"] / (R["shin"] + R["thigh"]))
         joints[f"{side}_ankle"], joints[f"{side}_knee"], joints[f"{side}_hip"] = ankle, knee, hip
         toe = ankle + F * 0.12 * H
         toe[1] = curve[0, 1] - 0.5 * vs
@@ -265,32 +258,48 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
         parts[f"{side}_leg"] = np.vstack([path, hip])
     hips_mid = 0.5 * (joints["l_hip"] + joints["r_hip"])
     joints["HumanoidRoot"] = hips_mid
+    return joints, parts, hip_lines
 
-    def axis_at(y):
-        k = int(np.clip(np.searchsorted(cj[:, 1], y), 0, len(cj) - 1))
-        return np.array([cj[k, 0], y, cj[k, 2]])
 
-    centre = _chest_centre(sl, chest)
-    chest_left = _chest_left(sl, chest, Lv)
+def _neck_joints(trunk: _Trunk, chest_fwd, R: dict) -> dict:
+    """vc7 and skullbase: on the trunk's axis, moved along the chest's forward direction."""
+    y_floor, H = trunk.y_floor, trunk.H
+    return {"vc7": trunk.axis_at(y_floor + R["vc7_height"] * H) + chest_fwd * R["vc7_forward"] * H,
+            "skullbase": trunk.axis_at(trunk.y_top - R["skullbase_below_top"] * H) + chest_fwd * R["skullbase_forward"] * H}
+
+
+def _fit_torso(sl: Slices, trunk: _Trunk, hip_lines, F, Lv, R: dict):
+    """The spine's joints up to the head top and the torso's and head's parts; the chest's centre
+    and left-right axis (for the arms)."""
+    y_floor, H, cj, chest = trunk.y_floor, trunk.H, trunk.cj, trunk.chest
+    joints = {}
+    centre = limbs.chest_centre(sl, chest)
+    chest_left = limbs.chest_left(sl, chest, Lv)
     chest_fwd = np.cross(chest_left, UP)
     joints["sacroiliac"] = np.mean(hip_lines, axis=0) + UP * (R["sacroiliac_height"] - R["hip_height"]) * H + F * R["sacroiliac_forward"] * H
     y_vl1 = y_floor + R["vl1_height"] * H
-    joints["vl1"] = (axis_at(y_vl1) if y_vl1 < y_arm else np.array([centre[0], y_vl1, centre[2]])) \
+    joints["vl1"] = (trunk.axis_at(y_vl1) if y_vl1 < trunk.y_arm else np.array([centre[0], y_vl1, centre[2]])) \
         + F * R["vl1_forward"] * H
-    joints["vc7"] = axis_at(y_floor + R["vc7_height"] * H) + chest_fwd * R["vc7_forward"] * H
-    joints["skullbase"] = axis_at(y_top - R["skullbase_below_top"] * H) + chest_fwd * R["skullbase_forward"] * H
-    joints["head_top"] = np.array([cj[-1, 0], y_top, cj[-1, 2]])
-    parts["torso"] = cj[: neck_i + 1]
-    parts["head"] = cj[neck_i:]
+    joints.update(_neck_joints(trunk, chest_fwd, R))
+    joints["head_top"] = np.array([cj[-1, 0], trunk.y_top, cj[-1, 2]])
+    parts = {"torso": cj[: trunk.neck_i + 1], "head": cj[trunk.neck_i:]}
+    return joints, parts, centre, chest_left
 
-    # ---- arms: what is left once legs, torso and head are taken away
-    arm_mask = _arm_candidates(occupancy, grid, sl, leg_blobs, chain, chest, y_arm, neck_i)
-    arms = _arm_components(arm_mask, grid, max(4e-4, 20 * vs ** 3), centre, chest_left)
+
+def _fit_arms(occupancy, grid: Grid, sl: Slices, trunk: _Trunk, leg_blobs, centre, chest_left, win: int, R: dict):
+    """Shoulders, elbows, wrists and hand tips, with vc7 and skullbase again when the arms' roots
+    give the shoulders' axis; the arms' parts. The arms are what is left once legs, torso and
+    head are taken away."""
+    vs, H, chest = grid.voxel_size, trunk.H, trunk.chest
+    joints, parts = {}, {}
+    arm_mask = limbs.arm_candidates(occupancy, grid, sl, leg_blobs, trunk.chain, chest, trunk.y_arm, trunk.neck_i)
+    arms = limbs.arm_components(arm_mask, grid, max(4e-4, 20 * vs ** 3), centre, chest_left)
     if len(arms) < 2:
         raise SkeletonError("arms", f"two arms beside the torso (found {len(arms)})")
-    y_sh = y_floor + R["shoulder_height"] * H
+    y_sh = trunk.y_floor + R["shoulder_height"] * H
     half_width = float(np.median(sl.alpha[chest]))
-    curves = [_limb_curve(pts, grid, centre) for pts in arms]
+    curves = [limbs.limb_curve(pts, grid, centre) for pts in arms]
+    chest_fwd = np.cross(chest_left, UP)
     # The shoulders' axis: through the arms' roots (the chest's own cross-section is too round
     # to orient a turned torso reliably), signed like the first estimate.
     axis = curves[0][-1] - curves[1][-1]
@@ -298,8 +307,7 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     if np.linalg.norm(axis) > 1e-6:
         chest_left = axis / np.linalg.norm(axis)
         chest_fwd = np.cross(chest_left, UP)
-        joints["vc7"] = axis_at(y_floor + R["vc7_height"] * H) + chest_fwd * R["vc7_forward"] * H
-        joints["skullbase"] = axis_at(y_top - R["skullbase_below_top"] * H) + chest_fwd * R["skullbase_forward"] * H
+        joints.update(_neck_joints(trunk, chest_fwd, R))
     for side, sgn, curve in (("l", 1.0, curves[0]), ("r", -1.0, curves[1])):
         shoulder = np.array([centre[0], y_sh, centre[2]]) + chest_fwd * R["shoulder_forward"] * H \
             + sgn * chest_left * R["shoulder_width"] * half_width
@@ -308,14 +316,11 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
         path[0] = tip
         wrist = walk(path, [R["hand"] * H])[0]
         rest = np.vstack([wrist, path[path_index_after(path, R["hand"] * H):], shoulder])
-        elbow = _split_point(rest, wrist, shoulder, R["forearm"] / (R["forearm"] + R["upper_arm"]))
+        elbow = split_point(rest, wrist, shoulder, R["forearm"] / (R["forearm"] + R["upper_arm"]))
         joints[f"{side}_wrist"], joints[f"{side}_elbow"], joints[f"{side}_shoulder"] = wrist, elbow, shoulder
         joints[f"{side}_hand_tip"] = tip
         parts[f"{side}_arm"] = np.vstack([shoulder, rest[::-1][1:], tip])
-
-    _check_proportions(joints, H, R)
-    boundaries = _boundaries(sl, joints, crotch_blob, chain, neck_i, y_arm, F)
-    return Skeleton(joints, LIMBS, boundaries, parts, F, H)
+    return joints, parts
 
 
 PHANTOM_FRACTION = 0.10
@@ -374,37 +379,6 @@ def _check_proportions(joints: dict, H: float, R: dict) -> None:
             raise SkeletonError(a, f"about the length of the {b} ({got[a]:.2f} m against {got[b]:.2f} m)")
 
 
-def path_index_after(path: np.ndarray, distance: float) -> int:
-    """Index of the first polyline vertex beyond arc length ``distance``."""
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    return int(np.searchsorted(cum, distance, side="right"))
-
-
-def _at_height(c: np.ndarray, d: np.ndarray, y: float) -> np.ndarray:
-    """Point of the line (c, d) at height y (its closest point to that height if it is flat)."""
-    if abs(d[1]) > 0.25:
-        return c + d * (y - c[1]) / d[1]
-    return np.array([c[0], y, c[2]])
-
-
-def _split_point(path: np.ndarray, a: np.ndarray, b: np.ndarray, ratio: float) -> np.ndarray:
-    """The point p of the polyline where |p - a| / (|p - a| + |p - b|) = ratio (a knee, an elbow).
-
-    Straight-line distances to both ends make it insensitive to the wiggle of
-    the centroid curve, and a bent limb keeps its bone proportions.
-    """
-    fine = []
-    for p, q in zip(path[:-1], path[1:]):
-        t = np.linspace(0, 1, 8, endpoint=False)[:, None]
-        fine.append(p + t * (q - p))
-    fine.append(path[-1:])
-    P = np.vstack(fine)
-    da = np.linalg.norm(P - a, axis=1)
-    db = np.linalg.norm(P - b, axis=1)
-    r = da / np.maximum(da + db, 1e-12)
-    return P[int(np.argmin(np.abs(r - ratio)))]
-
-
 def _legs(sl: Slices, big, j_floor: int, y_floor: float, H: float, vs: float):
     """The crotch blob and the blobs of the two legs: parts standing on the floor, joined going up."""
     n = len(sl)
@@ -432,174 +406,6 @@ def _legs(sl: Slices, big, j_floor: int, y_floor: float, H: float, vs: float):
     raise SkeletonError("legs", "two legs standing on the floor that join at a crotch (the hull does not split into two legs)")
 
 
-def _central_blob(sl: Slices, big, y, xz):
-    j = np.argmin(np.abs(sl.centroid[:, 1] - y) + np.where(big, 0, 1e9))
-    cands = [b for b in range(len(sl)) if big[b] and sl.index[b] == sl.index[j]]
-    d = [np.hypot(*(sl.centroid[b, [0, 2]] - xz[[0, 2]])) for b in cands]
-    return cands[int(np.argmin(d))]
-
-
-def _facing(sl: Slices, pelvis: int, foot_dir: np.ndarray) -> np.ndarray:
-    """Unit facing direction: perpendicular to the pelvis's major axis, signed by the feet."""
-    phi = sl.orientation[pelvis]  # from x towards z in a Y slice
-    major = np.array([np.cos(phi), 0.0, np.sin(phi)])
-    F = np.cross(major, UP)
-    # A round pelvis section has no axis; a section that the thighs lengthen front to back
-    # (sitting) has the wrong one: the feet then give the facing on their own.
-    agree = abs(np.dot(F, foot_dir)) / max(np.linalg.norm(foot_dir), 1e-12)
-    if (sl.eccentricity[pelvis] < 0.3 or agree < np.cos(np.radians(50))) and np.linalg.norm(foot_dir) > 1e-6:
-        F = foot_dir
-    F = F / np.linalg.norm(F)
-    if np.dot(F, foot_dir) < 0:
-        F = -F
-    return F
-
-
-def _central_chain(sl: Slices, big, start: int) -> list:
-    """Blobs from ``start`` upwards, each the largest-overlap, nearest big blob above the last."""
-    chain = [start]
-    b = start
-    while True:
-        ups = [u for u in sl.up[b] if big[u]]
-        if not ups:
-            break
-        c = sl.centroid[b]
-        b = min(ups, key=lambda u: np.hypot(*(sl.centroid[u, [0, 2]] - c[[0, 2]])) - 0.5 * np.sqrt(sl.area[u]))
-        chain.append(b)
-    return chain
-
-
-def _armpit_height(sl, big, chain, y_crotch, y_floor, H):
-    """Where the arms join the torso.
-
-    Scanning down from the shoulders, the first central blob that overlaps two
-    big blobs below it (the torso splitting from an arm, as the paper's
-    tracking marks it) is the armpit; a hand touching the hip lower down does
-    not count. Arms held up or forward never split off below the shoulders:
-    then the armpit is where the central blob's area first jumps above the
-    waist's.
-    """
-    ceiling = y_floor + 0.80 * H
-    for b in reversed(chain):
-        y = sl.centroid[b, 1]
-        if y > ceiling or y < y_crotch + 0.12 * H:
-            continue
-        if len([d for d in sl.down[b] if big[d]]) >= 2:
-            return y
-    base = [sl.area[b] for b in chain if y_crotch + 0.08 * H < sl.centroid[b, 1] < y_crotch + 0.18 * H]
-    ref_area = np.median(base) if base else sl.area[chain[0]]
-    for b in chain:
-        y = sl.centroid[b, 1]
-        if y_crotch + 0.12 * H < y < ceiling and sl.area[b] > 1.6 * ref_area:
-            return y
-    return ceiling
-
-
-def _chest_left(sl, chest, Lv):
-    """The chest's left-right axis (its cross-section's major axis), signed like ``Lv``."""
-    phi = 0.5 * np.angle(np.sum(sl.area[chest] * np.exp(2j * sl.orientation[chest])))
-    a = np.array([np.cos(phi), 0.0, np.sin(phi)])
-    if np.mean(sl.eccentricity[chest]) < 0.3:
-        a = Lv
-    return a if np.dot(a, Lv) >= 0 else -a
-
-
-def _chest_centre(sl, chest):
-    w = sl.area[chest]
-    return (sl.centroid[chest] * w[:, None]).sum(0) / w.sum()
-
-
-def _arm_candidates(occ, grid, sl, leg_blobs, chain, chest, y_arm, neck_i):
-    """Hull voxels that are neither legs, torso nor head."""
-    labels = sl.labels
-    vs = grid.voxel_size
-    keep = occ.copy()
-    remove = np.zeros(len(sl) + 1, bool)
-    for lb in leg_blobs:
-        remove[np.asarray(lb) + 1] = True
-    j_arm = int(np.floor((y_arm - grid.origin[1]) / vs))
-    head = set(chain[neck_i:])
-    for b in chain:
-        if sl.index[b] < j_arm or b in head:
-            remove[b + 1] = True
-    keep &= ~remove[labels]
-    # The chest's ellipse, grown a little, carried from the armpits up to the neck.
-    cx = np.median(sl.centroid[chest, 0])
-    cz = np.median(sl.centroid[chest, 2])
-    phi = 0.5 * np.angle(np.mean(np.exp(2j * sl.orientation[chest])))
-    a = np.median(sl.alpha[chest]) * 1.1 + vs
-    b = np.median(sl.beta[chest]) * 1.15 + vs
-    X = grid.centers(0)[:, None] - cx
-    Z = grid.centers(2)[None, :] - cz
-    u = X * np.cos(phi) + Z * np.sin(phi)
-    v = -X * np.sin(phi) + Z * np.cos(phi)
-    inside = (u / a) ** 2 + (v / b) ** 2 <= 1.0
-    j_neck = sl.index[chain[neck_i]]
-    keep[:, j_arm:j_neck + 1, :] &= ~inside[:, None, :]
-    return keep
-
-
-def _arm_components(mask, grid, min_volume, centre, left):
-    """Left and right arm voxels (point arrays), or fewer when they are not found.
-
-    The two largest 26-connected parts, one each side of the chest's mid-plane.
-    When the hull bridges both arms into one part (arms held together in
-    front), that part is cut at the mid-plane.
-    """
-    from scipy.ndimage import label
-
-    lab, n = label(mask, structure=np.ones((3, 3, 3), bool))
-    if n == 0:
-        return []
-    counts = np.bincount(lab.ravel())[1:]
-    order = np.argsort(-counts)
-    vs3 = grid.voxel_size ** 3
-    parts = []
-    for k in order[:3]:
-        if counts[k] * vs3 < min_volume:
-            break
-        P = grid.origin + (np.argwhere(lab == k + 1) + 0.5) * grid.voxel_size
-        side = (P - centre) @ left
-        if min((side > 0).sum(), (side < 0).sum()) * vs3 >= min_volume:
-            parts.extend([P[side > 0], P[side < 0]])
-        else:
-            parts.append(P)
-    sides = [float(np.mean((P - centre) @ left)) for P in parts]
-    lefts = [P for P, s in zip(parts, sides) if s > 0]
-    rights = [P for P, s in zip(parts, sides) if s < 0]
-    out = []
-    if lefts:
-        out.append(max(lefts, key=len))
-    if rights:
-        out.append(max(rights, key=len))
-    if len(out) == 2 and not lefts:
-        return []
-    return out if (lefts and rights) else out[:1]
-
-
-def _limb_curve(points: np.ndarray, grid: Grid, root: np.ndarray) -> np.ndarray:
-    """Centroid curve of a limb, from its free end towards ``root``.
-
-    The limb is sliced again along the world axis closest to its main (TLS)
-    direction, as the paper does along X and Z where Y slices do not cut it.
-    """
-    c, d = fit_line(points)
-    ax = int(np.argmax(np.abs(d)))
-    vs = grid.voxel_size
-    k = np.floor((points[:, ax] - grid.origin[ax]) / vs).astype(int)
-    uniq, inv = np.unique(k, return_inverse=True)
-    cnt = np.bincount(inv)
-    cen = np.stack([np.bincount(inv, points[:, i]) / cnt for i in range(3)], axis=1)
-    # Free end first: the end farther from the torso.
-    if np.linalg.norm(cen[0] - root) < np.linalg.norm(cen[-1] - root):
-        cen = cen[::-1]
-    # The tip: the limb's farthest point along its direction, on the first slice's centroid line.
-    dd = d if np.dot(d, cen[0] - cen[-1]) > 0 else -d
-    tip = points[np.argmax(points @ dd)]
-    tip_on_axis = cen[0] + dd * max(0.0, np.dot(tip - cen[0], dd))
-    return np.vstack([tip_on_axis, cen])
-
-
 def _boundaries(sl, joints, crotch_blob, chain, neck_i, y_arm, F) -> dict:
     """Body-part boundaries to divide the images later: planes with a point and a normal."""
     out = {}
@@ -622,7 +428,7 @@ def _boundaries(sl, joints, crotch_blob, chain, neck_i, y_arm, F) -> dict:
 def skeleton_to_json(sk: Skeleton) -> dict:
     return {
         "joints": {k: [float(x) for x in v] for k, v in sk.joints.items()},
-        "limbs": [list(l) for l in sk.limbs],
+        "limbs": [list(limb) for limb in sk.limbs],
         "boundaries": {k: {kk: (vv.tolist() if isinstance(vv, np.ndarray) else vv) for kk, vv in v.items()}
                        for k, v in sk.boundaries.items()},
         "forward": sk.forward.tolist(),

@@ -199,7 +199,7 @@ def reslice_discontinuities(occupancy: np.ndarray, grid: Grid, sl: Slices, margi
 
 
 def slices_to_json(sl: Slices, extra: list = ()) -> dict:
-    """``slices.json``: one record per blob (CONVENTIONS.md)."""
+    """``slices.json``: one record per blob (docs/conventions.md)."""
     def rows(s: Slices, tracked: bool):
         for k in range(len(s)):
             ev = s.events[k] if tracked and s.events else []

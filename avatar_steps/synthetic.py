@@ -14,8 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from avatar_steps import body as body_mod
+from avatar_steps import io
 from avatar_steps.cameras import Camera, turntable_cameras
 from avatar_steps.errors import require
+from avatar_steps.render import MeshRenderer
 
 # Colour groups: a clothing key may name a group or a single body part.
 CLOTHING_GROUPS = {
@@ -55,13 +57,11 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
     half a step, ids ``heldout_NN``), for views that no reconstruction saw; the subject,
     background and noise are the same, with a different noise draw.
     """
-    from avatar_steps.io import validate
-
-    validate(data, "synthetic.schema.yaml", path)
+    io.validate(data, "synthetic.schema.yaml", path)
     subj = data.get("subject", {})
     shp = subj.get("shape", {})
     shape = [float(shp.get(k, 0.5)) for k in SHAPE_KEYS]
-    names = set(body_mod._rig()[0]) if subj.get("pose") else set()
+    names = set(body_mod.rig().names) if subj.get("pose") else set()
     for bone in subj.get("pose", {}):
         require(bone in names, path, f"subject.pose.{bone}", "a MakeHuman bone name of the Anny rig (e.g. upperarm01.L)")
     clothing = dict(DEFAULT_CLOTHING)
@@ -182,8 +182,6 @@ def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
 
     ``progress``: a progress bar on stderr (the command line's, which lands in the rule's log).
     """
-    from avatar_steps.render import MeshRenderer
-
     rng = np.random.default_rng(spec.seed)
     b = body_mod.make_body(spec.shape, spec.pose, spec.yaw_deg)
     colors = vertex_colors(b.parts, spec.clothing, spec.texture, rng)
@@ -231,9 +229,7 @@ def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
 
 
 def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) -> None:
-    """Write a rendered dataset folder (CONVENTIONS.md), atomically as a whole."""
-    from avatar_steps import io
-
+    """Write a rendered dataset folder (docs/conventions.md), atomically as a whole."""
     out = Path(out)
     with io.atomic_path(out) as tmp:
         tmp.mkdir(parents=True)
@@ -266,7 +262,7 @@ def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) ->
 
 
 def turntable_block(spec: Spec, ds: RenderedDataset) -> dict:
-    """What a turntable capture records (CONVENTIONS.md): nominal distance, camera height,
+    """What a turntable capture records (docs/conventions.md): nominal distance, camera height,
     the subject's measured height (to the centimetre) and the angles; the focal length only
     when the spec says it is known."""
     n = spec.nominal
@@ -288,8 +284,6 @@ def turntable_block(spec: Spec, ds: RenderedDataset) -> dict:
 def population_member(data: dict, member: int, path) -> dict:
     """The spec of subject ``member`` of a population spec (``population:`` block), drawn from
     the population's seed: each range [lo, hi] uniformly, clothing colours per channel."""
-    from avatar_steps.errors import require
-
     pop = data["population"]
     n = int(pop.get("count", 1))
     require(0 <= member < n, path, "population.count", f"a member from 0 to {n - 1} (got {member})")

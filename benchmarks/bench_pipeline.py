@@ -20,7 +20,6 @@ import tempfile
 import time
 import tracemalloc
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import yaml
@@ -28,13 +27,11 @@ import yaml
 HERE = Path(__file__).resolve().parent
 
 
-def options(method: str, resolution: int = 128, views=None) -> SimpleNamespace:
-    """The reconstruct command's defaults (avatar_steps.cli build_parser)."""
-    from avatar_steps import cli
+def options(method: str, resolution: int = 128, views=None):
+    """The reconstruct command's defaults (avatar_steps.pipeline.Options) with these settings."""
+    from avatar_steps.pipeline import Options
 
-    a = cli.build_parser().parse_args(["reconstruct", "DATASET", "OUT", "--resolution", str(resolution),
-                                       "--method", method] + (["--views", str(views)] if views else []))
-    return a
+    return Options(resolution=resolution, views=views, method=method)
 
 
 def main():
@@ -44,29 +41,30 @@ def main():
     ap.add_argument("--out", default=str(HERE / "out" / "pipeline.csv"))
     args = ap.parse_args()
     t_import = time.perf_counter()
-    from avatar_steps import cli, io, synthetic
+    from avatar_steps import pipeline, synthetic
+    from avatar_steps.dataset import Dataset
 
     t_import = time.perf_counter() - t_import
     tmp = Path(tempfile.mkdtemp(prefix="bench_pipeline_"))
     spec_path = HERE.parent / "datasets_synthetic" / "wolf.yaml"
     spec = synthetic.parse_spec(yaml.safe_load(spec_path.read_text()), spec_path)
     synthetic.write_dataset(synthetic.render_spec(spec), spec, tmp / "wolf", spec_path)
-    ds = io.Dataset(tmp / "wolf")
+    ds = Dataset(tmp / "wolf")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; wolf, 8 views of "
           f"256x512, 128^3; avatar_steps imported in {t_import:.2f} s")
     rows = []
     for method in args.methods:
         opts = options(method)
         t = time.perf_counter()
-        cli.run_pipeline(ds, opts)
+        pipeline.run_pipeline(ds, opts)
         cold = time.perf_counter() - t
         runs = []
         for _ in range(args.repeats):
             t = time.perf_counter()
-            rec = cli.run_pipeline(ds, opts)
+            rec = pipeline.run_pipeline(ds, opts)
             runs.append((time.perf_counter() - t, rec.timings))
         tracemalloc.start()
-        cli.run_pipeline(ds, opts)
+        pipeline.run_pipeline(ds, opts)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         total = float(np.median([r[0] for r in runs]))

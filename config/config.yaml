@@ -1,10 +1,11 @@
-# Default workflow config (`make reproduce`): the paper's synthetic set, the foundation stages.
+# The Snakefile's default config: wolf at 8 and 4 views, 64^3 and 128^3 (`make reproduce` runs
+# config/paper.yaml instead; `make reproduce CONFIG=config/config.yaml` runs this one).
 # Validated against workflow/schemas/config.schema.yaml.
 datasets:
   - name: wolf
     spec: datasets_synthetic/wolf.yaml      # rendered into results/datasets/wolf
   # - name: mine
-  #   path: /data/captures/mine            # a dataset folder anywhere (CONVENTIONS.md)
+  #   path: path/to/mine                   # a dataset folder anywhere (docs/conventions.md)
 views: [8, 4]          # view counts, taken evenly from each dataset's views
 resolutions: [64, 128] # voxels along the longest side of the silhouettes' box
 hull:

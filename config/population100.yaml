@@ -1,5 +1,5 @@
-# The scale test of issue 10: all 100 subjects of the population spec at 4, 8 and 16 views and
-# 64^3 and 128^3 (600 runs, about 11 000 jobs). `snakemake --configfile config/population100.yaml
+# The scale test: all 100 subjects of the population spec at 4, 8 and 16 views and 64^3 and
+# 128^3 (600 runs, 7 102 jobs with figures: false). `snakemake --configfile config/population100.yaml
 # --dry-run` plans it; on a cluster: `--workflow-profile workflow/profiles/slurm`.
 datasets:
   - {name: pop_00, spec: datasets_synthetic/population.yaml, member: 0}

@@ -1,4 +1,4 @@
-# The sweep over resolution and view count: one subject of the 20 of the population spec,
+# The sweep over resolution and view count: one of the population spec's 100 subjects,
 # rendered from 16 views; every combination is built once (Snakemake caches each stage).
 # Runs the pipeline refuses (a 32^3 hull cannot tell front from back, two views cannot carve a
 # body) are recorded as failed rows instead of stopping the sweep (keep_failed).

@@ -35,10 +35,10 @@ def wolf(tmp_path_factory, wolf_spec_dict):
 def wolf_views(wolf):
     """(cameras, segmented masks, true masks) of all wolf views."""
     from avatar_steps import io
-    from avatar_steps.cli import segment_views
+    from avatar_steps.dataset import Dataset, segment_views
     from avatar_steps.silhouette import SegmentParams
 
-    ds = io.Dataset(wolf)
+    ds = Dataset(wolf)
     cams = ds.cameras()
     masks = segment_views(ds, cams, SegmentParams())
     truth = [io.read_mask(wolf / "gt" / "masks" / f"{c.id}.png") for c in cams]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from avatar_steps import body, cli, evaluate, fit, hull, reference, skeleton, slicing
+from avatar_steps import body, evaluate, fit, hull, pipeline, reference, skeleton, slicing
 from conftest import POSES
 
 
@@ -26,7 +26,7 @@ def _start(cams, masks, res=128):
     sk = skeleton.fit_skeleton(h.occupancy, h.grid, sl)
     ref = reference.make_reference()
     al = reference.align(ref, sk.joints, sk.height)
-    return h, al, cli.aligned_info(ref, al)
+    return h, al, pipeline.aligned_info(ref, al)
 
 
 def _mpjpe(joints, truth):
@@ -47,7 +47,7 @@ def test_wolf_fit(views, bound_mm, wolf_views, wolf_mesh, wolf_truth):
     idx = list(range(0, 8, 8 // views))
     cams, masks = [cams[i] for i in idx], [masks[i] for i in idx]
     h, al, info = _start(cams, masks)
-    res, V, F, times, iou = cli.fit_stage(cams, masks, info, (h.occupancy, h.grid.origin, h.grid.voxel_size))
+    res, V, F, times, iou = pipeline.fit_stage(cams, masks, info, (h.occupancy, h.grid.origin, h.grid.voxel_size))
     got = evaluate.surface_metrics(V, F, *wolf_mesh, n=50_000)
     assert got["surface_mean_m"] <= bound_mm / 1000, got
     assert _mpjpe(res.joints, wolf_truth) <= 0.01
@@ -55,14 +55,14 @@ def test_wolf_fit(views, bound_mm, wolf_views, wolf_mesh, wolf_truth):
     assert np.all((res.shape >= 0) & (res.shape <= 1))
     # The free-form refinement keeps the body inside the hull (within a voxel and a half).
     d, _, origin, vs = fit.hull_distance(h.occupancy, h.grid.origin, h.grid.voxel_size)
-    assert np.percentile(fit._trilinear(d, V, origin, vs), 99) <= 1.5 * vs
+    assert np.percentile(fit.trilinear(d, V, origin, vs), 99) <= 1.5 * vs
 
 
 def test_freeform_does_not_undo_a_good_fit(wolf_views):
     """Moving the fitted outline by its disagreement with the masks raises the silhouette IoU."""
     cams, masks, _ = wolf_views
     h, al, info = _start(cams, masks)
-    res, V0, F, _, iou0 = cli.fit_stage(cams, masks, info, None, None, freeform=0)
+    res, V0, F, _, iou0 = pipeline.fit_stage(cams, masks, info, None, None, freeform=0)
     V = fit.refine_surface(V0, F, cams, masks, (h.occupancy, h.grid.origin, h.grid.voxel_size))
     iou = np.mean([reference.silhouette_iou(a, m) for a, m in zip(reference.silhouettes(V, F, cams), masks)])
     assert iou > iou0 + 0.005
@@ -78,7 +78,7 @@ def test_fit_beats_the_paper_on_poses(name, pose_fits):
     ref = reference.make_reference()
     al = reference.align(ref, sk.joints, sk.height)
     paper = _avatar(ds.cameras, ds.masks, 128, al)
-    _, V, F, _, _ = cli.fit_stage(ds.cameras, ds.masks, cli.aligned_info(ref, al),
+    _, V, F, _, _ = pipeline.fit_stage(ds.cameras, ds.masks, pipeline.aligned_info(ref, al),
                                   (h.occupancy, h.grid.origin, h.grid.voxel_size))
     e_paper = evaluate.surface_metrics(paper.vertices, al.faces, ds.body.vertices, ds.body.faces, n=30_000)
     e_fit = evaluate.surface_metrics(V, F, ds.body.vertices, ds.body.faces, n=30_000)

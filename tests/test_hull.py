@@ -5,7 +5,9 @@ import pytest
 
 from avatar_steps import evaluate, hull
 from avatar_steps.cameras import Camera
-from avatar_steps.io import select_views
+from avatar_steps.hull import fill as hull_fill
+from avatar_steps.hull import octree as hull_octree
+from avatar_steps.dataset import select_views
 
 
 def _scores(cams, masks, mesh, resolution, **kw):
@@ -267,7 +269,7 @@ def test_hole_filling_by_blocks_matches_plain_labelling(monkeypatch):
     for _ in range(60):
         shape = tuple(4 * rng.integers(1, 7, 3))
         occ = rng.random(shape) < rng.uniform(0.3, 0.85)
-        cav = hull._cavities_by_blocks(occ)
+        cav = hull_fill._cavities_by_blocks(occ)
         assert np.array_equal(plain(occ), occ if cav is None else occ | cav)
     # A hull with cavities punched into it, off-centre in a bigger box, by both paths.
     occ = np.zeros((150, 170, 160), bool)
@@ -278,8 +280,8 @@ def test_hole_filling_by_blocks_matches_plain_labelling(monkeypatch):
     occ[68:72, 88:92, 0:60] = False            # a tunnel to the border: stays open
     want = plain(occ)
     assert want[62, 81, 55] and want[90, 100, 70] and not want[70, 90, 30]
-    for direct in (hull._FILL_DIRECT, 0):
-        monkeypatch.setattr(hull, "_FILL_DIRECT", direct)
+    for direct in (hull_fill._FILL_DIRECT, 0):
+        monkeypatch.setattr(hull_fill, "_FILL_DIRECT", direct)
         assert np.array_equal(hull.fill_holes(occ), want)
 
 
@@ -335,7 +337,7 @@ def test_foreground_box_holds_every_foreground_pixel():
             x0, y0 = rng.integers(0, width - 1), rng.integers(0, 49)
             m[y0:rng.integers(y0 + 1, 51), x0:rng.integers(x0 + 1, width + 1)] = rng.random() < 0.5 or 1
             m[rng.integers(0, 50), rng.integers(0, width)] = 1
-            x, y, w, h = hull._foreground_box(m)
+            x, y, w, h = hull_octree._foreground_box(m)
             tx, ty, tw, th = cv2.boundingRect(m)
             assert x <= tx and y <= ty and x + w >= tx + tw and y + h >= ty + th
             assert 0 <= x and x + w <= width and (y, h) == (ty, th)
@@ -355,7 +357,7 @@ def test_octree_projections_are_the_cameras(wolf_views):
         K = np.array([[rng.uniform(200, 2000), rng.uniform(-1, 1), rng.uniform(0, 1000)],
                       [0.0, rng.uniform(200, 2000), rng.uniform(0, 1000)], [0.0, 0.0, 1.0]])
         cams = cams + [Camera(f"r{k}", 256, 512, K, Rotation.random(random_state=k).as_matrix(), rng.normal(size=3))]
-    P = hull._view_constants(cams, np.zeros(3), np.ones(3))[0]
+    P = hull_octree._view_constants(cams, np.zeros(3), np.ones(3))[0]
     assert all(np.array_equal(p, c.P) for p, c in zip(P, cams))
 
 

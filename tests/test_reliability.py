@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from avatar_steps import io, moments
+from avatar_steps.dataset import Dataset
 from avatar_steps.errors import InputError
 from conftest import REPO, WOLF_SPEC, run_cli
 
@@ -133,7 +134,7 @@ def test_dataset_yaml_never_crashes(tmp_path, data, broken):
     text = yaml.safe_dump(data) if not broken else "name: [x\n  views: {"
     (d / "dataset.yaml").write_text(text)
     try:
-        io.Dataset(d)
+        Dataset(d)
     except InputError as e:
         assert "dataset.yaml" in str(e) and "\n" not in str(e)
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 from avatar_steps import io
-from avatar_steps.cli import segment_views
+from avatar_steps.dataset import Dataset, segment_views
 from avatar_steps.silhouette import SegmentParams, clean_mask, segment
 
 
@@ -51,7 +51,7 @@ def test_given_masks_are_used(tmp_path, wolf):
 
     d = tmp_path / "w"
     shutil.copytree(wolf, d)
-    ds = io.Dataset(d)
+    ds = Dataset(d)
     cams = ds.cameras()
     given = np.zeros((cams[0].height, cams[0].width), bool)
     given[100:200, 50:150] = True

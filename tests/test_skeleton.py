@@ -4,10 +4,11 @@ import json
 
 import numpy as np
 import pytest
+from conftest import POSES, REPO, run_cli
 
 from avatar_steps import body, hull, skeleton, slicing
-from avatar_steps.io import select_views, write_hull
-from conftest import POSES, REPO, run_cli
+from avatar_steps.dataset import select_views
+from avatar_steps.io import write_hull
 
 SPECS = REPO / "datasets_synthetic"
 

@@ -7,9 +7,10 @@ rule color:
         dataset=dataset_input,
         shape=rules.fit_body.output.shape,
         masks=rules.visual_hull.output.masks,
+        cameras=rules.visual_hull.output.cameras,
     output:
-        avatar=f"{run_dir()}/avatar.ply",
-        info=f"{run_dir()}/color.json",
+        avatar=run_file(rf.AVATAR),
+        info=run_file(rf.COLOR_INFO),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -31,7 +32,7 @@ rule export:
         aligned=rules.align_reference.output.info,
         choice=rules.fit_body.output.choice,
     output:
-        glb=f"{run_dir()}/avatar.glb",
+        glb=run_file(rf.GLB),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -51,7 +52,7 @@ rule animate:
     input:
         glb=rules.export.output.glb,
     output:
-        figure=report(f"{run_dir()}/figures/animated.png", caption="../report/animated.rst",
+        figure=report(run_file(rf.FIGURES, "animated.png"), caption="../report/animated.rst",
                       category="Avatar", subcategory="{dataset}", labels={"figure": "animated", "views": "{views}", "resolution": "{resolution}"}),
     params:
         guard=guard_prefix,

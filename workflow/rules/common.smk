@@ -1,7 +1,10 @@
-# Paths and targets. Outputs: {results}/{dataset}/v{views}_r{resolution}/ (CONVENTIONS.md).
+# Paths and targets. Outputs: {results}/{dataset}/v{views}_r{resolution}/ (docs/conventions.md);
+# the run folder's file names come from avatar_steps.runfolder, as the commands' do.
 import os
 import re
 import sys
+
+from avatar_steps import runfolder as rf
 
 RESULTS = config.get("results", "results")
 # The interpreter running Snakemake (the project's .venv) runs every stage.
@@ -41,6 +44,16 @@ def run_dir(dataset="{dataset}", views="{views}", resolution="{resolution}"):
     return f"{RESULTS}/{dataset}/v{views}_r{resolution}"
 
 
+def run_file(*names):
+    """A file of the run folder (with wildcards), by its name in avatar_steps.runfolder."""
+    return "/".join([run_dir(), *names])
+
+
+def segment_file(*names):
+    """The dataset's segment folder (masks, cameras), or a file in it."""
+    return "/".join([f"{RESULTS}/{{dataset}}/silhouettes", *names])
+
+
 def runs():
     """(dataset, views, resolution) of every run: each dataset's own lists, or the global ones."""
     return [
@@ -53,7 +66,7 @@ def runs():
 
 def all_targets():
     return (
-        [f"{run_dir(d, v, r)}/metrics.json" for d, v, r in runs()]
+        [f"{run_dir(d, v, r)}/{rf.METRICS}" for d, v, r in runs()]
         + [f"{RESULTS}/{d}/check.json" for d in DATASETS]  # the input check of every dataset
         + [f"{RESULTS}/paper_table.md", f"{RESULTS}/summary.csv"]
     )

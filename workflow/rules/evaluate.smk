@@ -1,4 +1,5 @@
-# Stage 9: evaluation against gt/ with Open3D (hull) and the true joints; metrics.json per run.
+# Stage 9: evaluation against gt/ (Open3D for the hull and the surfaces), the true joints and
+# the held-out views; metrics.json per run (its keys: docs/conventions.md).
 
 
 rule evaluate:
@@ -13,9 +14,22 @@ rule evaluate:
         avatar=rules.color.output.avatar,
         glb=rules.export.output.glb,
         heldout=heldout_input,
+        # Everything the metrics read (the whole run folder).
+        masks=rules.visual_hull.output.masks,
+        slices=rules.slice_moments.output.slices,
+        aligned=rules.align_reference.output.aligned,
+        aligned_info=rules.align_reference.output.info,
+        parts=rules.divide_parts.output.parts,
+        paper=rules.displace.output.paper,
+        refined=rules.displace.output.refined,
+        paper_info=rules.displace.output.info,
+        fit=rules.fit_body.output.fit,
+        fit_info=rules.fit_body.output.info,
+        choice=rules.fit_body.output.choice,
+        color_info=rules.color.output.info,
     output:
         metrics=report(
-            f"{run_dir()}/metrics.json",
+            run_file(rf.METRICS),
             caption="../report/metrics.rst",
             category="Metrics",
             subcategory="{dataset}",

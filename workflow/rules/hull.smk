@@ -1,15 +1,15 @@
 # Stages 2 and 3: silhouettes by background subtraction, the cameras (given, or the rough
-# turntable calibration), the visual hull by the plane sweep.
+# turntable calibration), the visual hull (the octree by default, or the paper's plane sweep).
 
 
 rule segment:
     input:
         dataset=dataset_input,
     output:
-        masks=directory(f"{RESULTS}/{{dataset}}/silhouettes/masks"),
-        info=f"{RESULTS}/{{dataset}}/silhouettes/segment.json",
+        masks=directory(segment_file(rf.MASKS)),
+        info=segment_file(rf.SEGMENT_INFO),
     params:
-        out=f"{RESULTS}/{{dataset}}/silhouettes",
+        out=segment_file(),
         threshold=SEGMENT_THRESHOLD,
     log:
         f"{RESULTS}/logs/segment/{{dataset}}.log",
@@ -28,10 +28,10 @@ rule calibrate:
         dataset=dataset_input,
         masks=rules.segment.output.masks,
     output:
-        cameras=f"{RESULTS}/{{dataset}}/silhouettes/cameras.json",
-        info=f"{RESULTS}/{{dataset}}/silhouettes/calibration.json",
+        cameras=segment_file(rf.CAMERAS),
+        info=segment_file(rf.CALIBRATION),
     params:
-        out=f"{RESULTS}/{{dataset}}/silhouettes",
+        out=segment_file(),
     log:
         f"{RESULTS}/logs/calibrate/{{dataset}}.log",
     benchmark:
@@ -49,14 +49,14 @@ rule visual_hull:
         masks=rules.segment.output.masks,
         cameras=rules.calibrate.output.cameras,
     output:
-        hull=f"{run_dir()}/hull.npz",
-        mesh=f"{run_dir()}/hull_mesh.ply",
-        masks=directory(f"{run_dir()}/masks"),
-        cameras=f"{run_dir()}/cameras.json",
-        timings=f"{run_dir()}/timings.json",
+        hull=run_file(rf.HULL),
+        mesh=run_file(rf.HULL_MESH),
+        masks=directory(run_file(rf.MASKS)),
+        cameras=run_file(rf.CAMERAS),
+        timings=run_file(rf.TIMINGS),
     params:
         guard=guard_prefix,
-        silhouettes=f"{RESULTS}/{{dataset}}/silhouettes",
+        silhouettes=segment_file(),
         out=run_dir(),
         flags=hull_flags,
     log:

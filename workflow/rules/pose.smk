@@ -6,7 +6,7 @@ rule slice_moments:
     input:
         hull=rules.visual_hull.output.hull,
     output:
-        slices=f"{run_dir()}/slices.json",
+        slices=run_file(rf.SLICES),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -27,7 +27,7 @@ rule fit_skeleton:
         hull=rules.visual_hull.output.hull,
         slices=rules.slice_moments.output.slices,
     output:
-        skeleton=f"{run_dir()}/skeleton.json",
+        skeleton=run_file(rf.SKELETON),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -49,14 +49,14 @@ rule pose_figures:
         skeleton=rules.fit_skeleton.output.skeleton,
     output:
         centroids=report(
-            f"{run_dir()}/figures/hull_centroids.png",
+            run_file(rf.FIGURES, "hull_centroids.png"),
             caption="../report/hull_centroids.rst",
             category="Pose",
             subcategory="{dataset}",
             labels={"figure": "hull and centroids", "views": "{views}", "resolution": "{resolution}"},
         ),
         ellipses=report(
-            f"{run_dir()}/figures/slice_ellipses.png",
+            run_file(rf.FIGURES, "slice_ellipses.png"),
             caption="../report/slice_ellipses.rst",
             category="Pose",
             subcategory="{dataset}",

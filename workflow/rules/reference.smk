@@ -6,8 +6,8 @@ rule align_reference:
     input:
         skeleton=rules.fit_skeleton.output.skeleton,
     output:
-        aligned=f"{run_dir()}/aligned.ply",
-        info=f"{run_dir()}/aligned.json",
+        aligned=run_file(rf.ALIGNED),
+        info=run_file(rf.ALIGNED_INFO),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -29,7 +29,7 @@ rule render_reference:
         aligned=rules.align_reference.output.aligned,
         cameras=rules.visual_hull.output.cameras,
     output:
-        views=directory(f"{run_dir()}/reference"),
+        views=directory(run_file(rf.REFERENCE)),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -49,9 +49,10 @@ rule reference_figure:
     input:
         dataset=dataset_input,
         views=rules.render_reference.output.views,
+        cameras=rules.visual_hull.output.cameras,
     output:
         figure=report(
-            f"{run_dir()}/figures/subject_reference.png",
+            run_file(rf.FIGURES, "subject_reference.png"),
             caption="../report/subject_reference.rst",
             category="Reference",
             subcategory="{dataset}",

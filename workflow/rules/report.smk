@@ -4,7 +4,7 @@
 
 rule aggregate:
     input:
-        metrics=[f"{run_dir(d, v, r)}/metrics.json" for d, v, r in runs()],
+        metrics=[f"{run_dir(d, v, r)}/{rf.METRICS}" for d, v, r in runs()],
     output:
         csv=report(f"{RESULTS}/summary.csv", caption="../report/summary.rst", category="Summary"),
         md=f"{RESULTS}/summary.md",

@@ -1,5 +1,6 @@
 # Stage 7: the subject's silhouettes divided into body parts, the paper's 2D mapping per part,
-# unprojection and the mean over views: the avatar's shape; figures 10 and 16, the error map.
+# unprojection and the mean over views; the fit method (beyond the paper), which also picks the
+# avatar's shape by reshape.method; figures 10 and 16, the error map.
 
 
 rule divide_parts:
@@ -7,8 +8,9 @@ rule divide_parts:
         aligned=rules.align_reference.output.aligned,
         hull_mesh=rules.visual_hull.output.mesh,
         masks=rules.visual_hull.output.masks,
+        cameras=rules.visual_hull.output.cameras,
     output:
-        parts=directory(f"{run_dir()}/parts"),
+        parts=directory(run_file(rf.PARTS)),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -29,10 +31,12 @@ rule displace:
         aligned=rules.align_reference.output.aligned,
         reference=rules.render_reference.output.views,
         parts=rules.divide_parts.output.parts,
+        cameras=rules.visual_hull.output.cameras,
+        masks=rules.visual_hull.output.masks,
     output:
-        paper=f"{run_dir()}/avatar_paper.ply",
-        refined=f"{run_dir()}/avatar_refined.ply",
-        info=f"{run_dir()}/avatar_paper.json",
+        paper=run_file(rf.AVATAR_PAPER),
+        refined=run_file(rf.AVATAR_REFINED),
+        info=run_file(rf.PAPER_INFO),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -55,11 +59,13 @@ rule fit_body:
         hull=rules.visual_hull.output.hull,
         masks=rules.visual_hull.output.masks,
         paper=rules.displace.output.info,
+        cameras=rules.visual_hull.output.cameras,
+        paper_avatars=[rules.displace.output.paper, rules.displace.output.refined],
     output:
-        fit=f"{run_dir()}/avatar_fit.ply",
-        info=f"{run_dir()}/fit.json",
-        shape=f"{run_dir()}/avatar_shape.ply",
-        choice=f"{run_dir()}/avatar_shape.json",
+        fit=run_file(rf.AVATAR_FIT),
+        info=run_file(rf.FIT_INFO),
+        shape=run_file(rf.AVATAR_SHAPE),
+        choice=run_file(rf.SHAPE_INFO),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -79,15 +85,17 @@ rule fit_body:
 rule avatar_figures:
     input:
         dataset=dataset_input,
-        avatar=f"{run_dir()}/avatar.ply",  # the coloured avatar (rule color)
+        avatar=run_file(rf.AVATAR),  # the coloured avatar (rule color)
         parts=rules.divide_parts.output.parts,
         reference=rules.render_reference.output.views,
+        cameras=rules.visual_hull.output.cameras,
+        masks=rules.visual_hull.output.masks,
     output:
-        pair=report(f"{run_dir()}/figures/parts_pair.png", caption="../report/parts_pair.rst",
+        pair=report(run_file(rf.FIGURES, "parts_pair.png"), caption="../report/parts_pair.rst",
                     category="Avatar", subcategory="{dataset}", labels={"figure": "body parts", "views": "{views}", "resolution": "{resolution}"}),
-        inputs=report(f"{run_dir()}/figures/input_views.png", caption="../report/input_views.rst",
+        inputs=report(run_file(rf.FIGURES, "input_views.png"), caption="../report/input_views.rst",
                       category="Avatar", subcategory="{dataset}", labels={"figure": "input views", "views": "{views}", "resolution": "{resolution}"}),
-        avatar=report(f"{run_dir()}/figures/avatar.png", caption="../report/avatar.rst",
+        avatar=report(run_file(rf.FIGURES, "avatar.png"), caption="../report/avatar.rst",
                       category="Avatar", subcategory="{dataset}", labels={"figure": "avatar", "views": "{views}", "resolution": "{resolution}"}),
     params:
         guard=guard_prefix,

@@ -1,5 +1,5 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
-title: cameras.json (CONVENTIONS.md)
+title: cameras.json (docs/conventions.md)
 type: object
 required: [views]
 properties:

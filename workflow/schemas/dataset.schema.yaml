@@ -1,5 +1,5 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
-title: dataset.yaml of a dataset folder (CONVENTIONS.md)
+title: dataset.yaml of a dataset folder (docs/conventions.md)
 type: object
 required: [name, views]
 properties:

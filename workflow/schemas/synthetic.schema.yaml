@@ -91,7 +91,7 @@ properties:
       sigma: {type: number, minimum: 0, maximum: 50}
   capture:
     type: object
-    description: render what a turntable capture gives (CONVENTIONS.md's turntable block, no cameras.json)
+    description: render what a turntable capture gives (docs/conventions.md's turntable block, no cameras.json)
     additionalProperties: false
     properties:
       jitter:

@@ -39,6 +39,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from avatar_steps import check, cli, damage, io, synthetic  # noqa: E402
+from avatar_steps.dataset import Dataset  # noqa: E402
 
 BAD_MM = 25.0     # the criterion: a mean surface error over 25 mm
 BAD_MPJPE_CM = 10.0  # a second reading: a skeleton too wrong to animate (joints 10 cm off on average)
@@ -177,7 +178,7 @@ def main(argv=None) -> int:
         main_reason = next((x for x in r.reasons if x.severity == r.verdict), None)
         bad = "failed" in rec or rec.get("surface_mean_mm", 0) > BAD_MM
         bad_pose = bad or (rec.get("mpjpe_cm") or 0) > BAD_MPJPE_CM
-        row = {"case": name, "what": what, "method": args.method, "views": views or len(io.Dataset(ds).view_ids), "resolution": res,
+        row = {"case": name, "what": what, "method": args.method, "views": views or len(Dataset(ds).view_ids), "resolution": res,
                "margin_px": margin, "verdict": r.verdict,
                "reasons": ";".join(f"{x.severity}:{x.code}" + (f"@{x.view}" if x.view else "") for x in r.reasons),
                "main_value": None if main_reason is None else main_reason.value,

@@ -1,0 +1,208 @@
+"""The run folder: its file names, and the readers and writers of the files the stages hand on.
+
+A run folder ``{results}/{dataset}/v{views}_r{resolution}/`` (``docs/conventions.md``) holds
+every output of one reconstruction. Its names live here and nowhere else: the workflow's rules
+take them from this module (``workflow/rules/common.smk``), the commands read and write through
+the functions below. Every writer is atomic (``avatar_steps.io``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from avatar_steps import hull as hull_mod
+from avatar_steps import io
+from avatar_steps.errors import require
+from avatar_steps.reference import PART_COLORS
+
+# ---------------------------------------------------------------- the segment folder ({results}/{dataset}/silhouettes)
+SEGMENT_INFO = "segment.json"
+CALIBRATION = "calibration.json"
+
+# ---------------------------------------------------------------- the run folder
+MASKS = "masks"
+CAMERAS = "cameras.json"
+HULL = "hull.npz"
+HULL_MESH = "hull_mesh.ply"
+TIMINGS = "timings.json"
+SLICES = "slices.json"
+SKELETON = "skeleton.json"
+ALIGNED = "aligned.ply"
+ALIGNED_INFO = "aligned.json"
+REFERENCE = "reference"
+REFERENCE_INFO = "reference/render.json"
+PARTS = "parts"
+PARTS_INFO = "parts/divide.json"
+AVATAR_PAPER = "avatar_paper.ply"
+AVATAR_REFINED = "avatar_refined.ply"
+PAPER_INFO = "avatar_paper.json"
+AVATAR_FIT = "avatar_fit.ply"
+FIT_INFO = "fit.json"
+AVATAR_SHAPE = "avatar_shape.ply"
+SHAPE_INFO = "avatar_shape.json"
+AVATAR = "avatar.ply"
+COLOR_INFO = "color.json"
+GLB = "avatar.glb"
+METRICS = "metrics.json"
+FAILED = "FAILED.json"
+FIGURES = "figures"
+
+# The paper's mapping's candidates: avatar_<name>.ply for name in ("paper", "refined").
+CANDIDATE = "avatar_{}.ply"
+
+GREY = 200  # the uncoloured avatars' grey (0..255)
+
+
+def grey(n: int) -> np.ndarray:
+    """(n, 3) uint8: the colour of an avatar before the color stage."""
+    return np.full((n, 3), GREY, np.uint8)
+
+
+# ---------------------------------------------------------------- silhouettes and cameras
+def mask_path(folder: Path, vid: str) -> Path:
+    return Path(folder) / MASKS / f"{vid}.png"
+
+
+def read_masks(folder: Path, cams) -> list:
+    """The silhouettes ``folder/masks/<id>.png`` of the given cameras, (H, W) bool each."""
+    return [io.read_mask(mask_path(folder, c.id), (c.width, c.height)) for c in cams]
+
+
+def write_masks(folder: Path, cams, masks) -> None:
+    """``folder/<id>.png`` for every camera, written as one folder (atomically)."""
+    with io.atomic_path(folder) as tmp:
+        tmp.mkdir(parents=True)
+        for c, m in zip(cams, masks):
+            io.write_mask(tmp / f"{c.id}.png", m)
+
+
+def read_cameras(run: Path) -> list:
+    return io.read_cameras(Path(run) / CAMERAS)
+
+
+# ---------------------------------------------------------------- hull
+def write_hull_outputs(out: Path, cams, masks, h, timings: dict, backend: str, conservative: bool,
+                       mesh=None) -> None:
+    """The visual hull stage's outputs: masks/, cameras.json, hull.npz, hull_mesh.ply, timings.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_masks(out / MASKS, cams, masks)
+    io.write_cameras(out / CAMERAS, cams)
+    io.write_hull(out / HULL, h.occupancy, h.grid.origin, h.grid.voxel_size,
+                  backend=np.array(backend), conservative=np.array(bool(conservative)))
+    v, f = mesh if mesh is not None else hull_mod.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
+    io.write_ply(out / HULL_MESH, v, f)
+    io.write_json(out / TIMINGS, {"timings_s": timings})
+
+
+def read_hull_grid(run: Path):
+    """(occupancy (X, Y, Z) bool, hull.Grid) of a run's non-empty hull."""
+    occ, origin, vs = io.read_hull(run / HULL)
+    require(bool(occ.any()), run / HULL, "occupancy", "a non-empty hull (no voxel is inside)")
+    return occ, hull_mod.Grid(origin, vs, occ.shape)
+
+
+# ---------------------------------------------------------------- reference
+def write_aligned(run: Path, al, info: dict) -> None:
+    """aligned.ply (a part label and its colour per vertex) and aligned.json (``info``)."""
+    io.write_ply(run / ALIGNED, al.vertices, al.faces, colors=PART_COLORS[al.parts],
+                 vertex_attributes={"part": al.parts.astype(np.int32)})
+    io.write_json(run / ALIGNED_INFO, info)
+
+
+def read_aligned(run: Path):
+    """(vertices, faces, part per vertex) of aligned.ply."""
+    V, F, _, attrs = io.read_mesh(run / ALIGNED, field="aligned reference")
+    require("part" in attrs, run / ALIGNED, "part", "a body-part label per vertex (from align_reference)")
+    return V, F, attrs["part"].astype(np.int64)
+
+
+def read_start(run: Path) -> dict:
+    """The aligned reference's state (aligned.json) a fit starts from."""
+    info = io.read_json(run / ALIGNED_INFO)
+    for k, shape in (("shape", (6,)), ("body_pose", (64, 3)), ("rotation", (3, 3)), ("translation", (3,))):
+        a = np.asarray(info.get(k, []), float)
+        require(a.shape == shape and np.all(np.isfinite(a)), run / ALIGNED_INFO, k,
+                f"an array of shape {shape} (from align_reference)")
+    require(isinstance(info.get("scale"), (int, float)) and info["scale"] > 0, run / ALIGNED_INFO, "scale",
+            "a positive number")
+    return info
+
+
+def part_colors(m: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8: a part map (-1 off) in the parts' colours, black off the body."""
+    return np.where((m >= 0)[..., None], PART_COLORS[np.maximum(m, 0)], 0).astype(np.uint8)
+
+
+def write_reference_views(out: Path, cams, views, elapsed: float) -> None:
+    """reference/<id>.npz (mask, part, depth, face, vertex), <id>_parts.png and render.json."""
+    with io.atomic_path(out) as tmp:
+        tmp.mkdir(parents=True)
+        for c, v in zip(cams, views):
+            io.write_npz(tmp / f"{c.id}.npz", mask=v.mask, part=v.part.astype(np.int8), depth=v.depth,
+                         face=v.face, vertex=v.vertex)
+            img = np.where(v.mask[..., None], PART_COLORS[np.maximum(v.part, 0)], 0).astype(np.uint8)
+            io.write_png(tmp / f"{c.id}_parts.png", img)
+        io.write_json(tmp / "render.json", {"views": [c.id for c in cams], "elapsed_s": elapsed})
+
+
+def read_reference_views(run: Path, cams):
+    """Per camera, the reference's part map (-1 off) and depth map from reference/<id>.npz."""
+    parts, depths = [], []
+    for c in cams:
+        p = run / REFERENCE / f"{c.id}.npz"
+        require(p.is_file(), p, "(file)", "the reference rendering of this view (render_reference)")
+        with np.load(p) as z:
+            require(z["part"].shape == (c.height, c.width), p, "part", f"a {c.width}x{c.height} map")
+            parts.append(z["part"].astype(np.int64))
+            depths.append(z["depth"])
+    return parts, depths
+
+
+def read_reference_masks(run: Path, cams) -> list:
+    """The aligned reference's silhouette per camera (reference/<id>.npz)."""
+    out = []
+    for c in cams:
+        with np.load(run / REFERENCE / f"{c.id}.npz") as z:
+            out.append(z["mask"])
+    return out
+
+
+# ---------------------------------------------------------------- the subject's body parts
+def write_part_maps(out: Path, cams, maps, elapsed: float) -> None:
+    """parts/<id>.png (0 off, k + 1 part k), parts/<id>_color.png and parts/divide.json."""
+    with io.atomic_path(out) as tmp:
+        tmp.mkdir(parents=True)
+        for c, m in zip(cams, maps):
+            io.write_png(tmp / f"{c.id}.png", (m.astype(np.int16) + 1).astype(np.uint8))
+            io.write_png(tmp / f"{c.id}_color.png", part_colors(m))
+        io.write_json(tmp / "divide.json", {"views": [c.id for c in cams], "elapsed_s": elapsed})
+
+
+def read_part_maps(folder: Path, cams) -> list:
+    """Per camera, the subject's part map (H, W) int64, -1 off the silhouette."""
+    maps = []
+    for c in cams:
+        p = folder / f"{c.id}.png"
+        require(p.is_file(), p, "(file)", "a part map from divide_parts")
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        require(img is not None and img.shape == (c.height, c.width), p, "part map", f"a {c.width}x{c.height} PNG")
+        maps.append(img.astype(np.int64) - 1)
+    return maps
+
+
+# ---------------------------------------------------------------- avatars
+def write_candidate(run: Path, name: str, X, F, attrs: dict) -> None:
+    """avatar_<name>.ply: one of the paper's mapping's avatars, grey, with its attributes."""
+    io.write_ply(run / CANDIDATE.format(name), X, F, colors=grey(len(X)), vertex_attributes=attrs)
+
+
+def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
+    """avatar_fit.ply (grey, a part label per vertex) and fit.json (the fitted body's parameters)."""
+    io.write_ply(run / AVATAR_FIT, V, F, colors=grey(len(V)), vertex_attributes={"part": parts.astype(np.int32)})
+    io.write_json(run / FIT_INFO, {
+        "method": "fit", "shape": res.shape, "body_pose": res.body_pose, "similarity": res.similarity,
+        "joints": res.joints, "cost": res.cost, "evaluations": res.evaluations, "rms_px": res.rms_px, **extra})
+

@@ -1,0 +1,62 @@
+"""The visual hull command (paper section 2.2): the plane sweep over a segment folder."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from avatar_steps import io
+from avatar_steps import runfolder as rf
+from avatar_steps.dataset import select_views
+from avatar_steps.errors import require
+from avatar_steps.pipeline import Options, carve, check_resolution
+from avatar_steps.steps import info
+
+
+def hull_options(args) -> Options:
+    """The hull's settings from the command line (the other settings at their defaults)."""
+    return Options(resolution=args.resolution, views=args.views, backend=args.backend,
+                   conservative=args.conservative, margin=args.margin)
+
+
+def cmd_hull(args) -> None:
+    """Visual hull from a segment folder (masks/ + cameras.json): hull.npz, hull_mesh.ply."""
+    check_resolution(args.resolution)
+    opts = hull_options(args)
+    seg = Path(args.silhouettes)
+    cams_all = io.read_cameras(seg / rf.CAMERAS)
+    idx = select_views(len(cams_all), args.views)
+    cams = [cams_all[i] for i in idx]
+    masks = rf.read_masks(seg, cams)
+    for c, m in zip(cams, masks):
+        require(bool(m.any()), rf.mask_path(seg, c.id), "silhouette", "a non-empty silhouette")
+    prior = {}
+    if (seg / rf.SEGMENT_INFO).is_file():
+        prior = io.read_json(seg / rf.SEGMENT_INFO).get("timings_s", {})
+    t = time.perf_counter()
+    h = carve(cams, masks, opts)
+    elapsed = time.perf_counter() - t
+    rf.write_hull_outputs(Path(args.out), cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend,
+                          opts.conservative)
+    info(f"hull {h.grid.shape} from {len(cams)} views: {int(h.occupancy.sum())} voxels in {elapsed:.3f} s")
+
+
+def add_hull_args(p) -> None:
+    """The hull's flags, shared by ``hull`` and ``reconstruct``."""
+    d = Options()
+    p.add_argument("--resolution", type=int, default=d.resolution, help="voxels along the box's longest side (8..1024)")
+    p.add_argument("--views", type=int, default=d.views, help="use K views taken evenly (default: all)")
+    p.add_argument("--backend", choices=["octree", "cpu", "gl"], default=d.backend,
+                   help="hull carving: coarse-to-fine octree (default; the plane sweep's voxels), the paper's plane "
+                        "sweep on the CPU (OpenCV) or through moderngl")
+    p.add_argument("--conservative", action="store_true", help="test whole voxel footprints (hull contains the subject)")
+    p.add_argument("--margin", type=int, default=d.margin,
+                   help="grow the silhouettes by N pixels before carving (for a rough calibration)")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("hull", help="visual hull by the plane sweep")
+    p.add_argument("silhouettes", help="a segment folder: masks/ and cameras.json")
+    p.add_argument("out", help="the run folder to write")
+    add_hull_args(p)
+    p.set_defaults(func=cmd_hull)

@@ -1,0 +1,91 @@
+"""The whole pipeline in one process (:func:`avatar_steps.pipeline.run_pipeline`), written as
+one run folder with the same files as the workflow's stages."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from avatar_steps import export, io, skeleton, slicing
+from avatar_steps import runfolder as rf
+from avatar_steps.dataset import Dataset
+from avatar_steps.pipeline import Options, check_resolution, run_pipeline, skeleton_or_fail
+from avatar_steps.steps import info
+from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, skeleton_metrics, summary
+from avatar_steps.steps.hull import add_hull_args
+from avatar_steps.steps.reference import add_reference_args, parse_shape
+from avatar_steps.steps.reshape import add_fit_args, add_paper_args
+
+
+def options_from_args(args) -> Options:
+    """The reconstruct settings from the command line, checked."""
+    shape = parse_shape(args.shape)
+    return Options(resolution=args.resolution, views=args.views, backend=args.backend,
+                   conservative=args.conservative, margin=args.margin, threshold=args.threshold,
+                   method=args.method, merge=args.merge, refine=args.refine, smooth=args.smooth,
+                   shape=tuple(shape) if shape is not None else None, faces=args.faces,
+                   iterations=args.iterations, freeform=args.freeform).validate()
+
+
+def write_reconstruction(out: Path, rec, options: Options) -> None:
+    """The run folder of an in-process run: the files the workflow's stages write."""
+    timings = rec.timings
+    rf.write_hull_outputs(out, rec.cameras, rec.masks, rec.hull, timings, options.backend, options.conservative,
+                          rec.hull_mesh)
+    io.write_json(out / rf.SLICES, {**slicing.slices_to_json(rec.pose.slices, rec.pose.extra),
+                                    "elapsed_s": timings["slice_moments"]})
+    sk = skeleton_or_fail(rec.skeleton, out / rf.HULL)
+    io.write_json(out / rf.SKELETON, {**skeleton.skeleton_to_json(sk), "elapsed_s": timings["fit_skeleton"]})
+    if rec.aligned is None:
+        return
+    al = rec.aligned
+    attrs = {"part": al.parts.astype(np.int32)}
+    rf.write_aligned(out, al, rec.aligned_info)
+    if rec.paper is not None:
+        for name, X in rec.paper.candidates.items():
+            rf.write_candidate(out, name, X, al.faces, attrs)
+    if rec.fit is not None:
+        rf.write_fit(out, rec.fit, rec.fit_vertices, al.faces, al.parts, {"timings_s": {"fit_body": timings["fit_body"]}})
+    io.write_ply(out / rf.AVATAR, rec.vertices, al.faces, colors=rec.colors, vertex_attributes=attrs)
+    io.write_json(out / rf.SHAPE_INFO, {"method": options.method, "joints": rec.joints})
+    export.write_glb(out / rf.GLB, rec.glb)
+
+
+def cmd_reconstruct(args) -> None:
+    """The whole pipeline in one process: masks, hull, slices, skeleton, aligned reference, the
+    avatar (paper's mapping or fit), its colour and glTF, and metrics, into OUT (docs/conventions.md)."""
+    check_resolution(args.resolution)
+    opts = options_from_args(args)
+    ds = Dataset(args.dataset)
+    out = Path(args.out)
+    rec = run_pipeline(ds, opts, avatar=not args.no_avatar)
+    timings = rec.timings
+    t = time.perf_counter()
+    write_reconstruction(out, rec, opts)
+    timings["write"] = time.perf_counter() - t
+    t = time.perf_counter()
+    h = rec.hull
+    metrics = hull_metrics(ds, h.occupancy, h.grid.origin, h.grid.voxel_size)
+    metrics.update(skeleton_metrics(ds, skeleton.skeleton_to_json(rec.skeleton)["joints"]))
+    if rec.aligned is not None:
+        metrics.update(avatar_metrics(out, ds))
+    timings["evaluate"] = time.perf_counter() - t
+    metrics.update({"timings_s": timings, "views": len(rec.cameras), "resolution": opts.resolution,
+                    "method": opts.method})
+    io.write_json(out / rf.METRICS, metrics)
+    info(f"{ds.name}: {len(rec.cameras)} views, {opts.resolution}^3 -> {out}; " + summary(metrics))
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("reconstruct", help="the whole pipeline in one process")
+    p.add_argument("dataset")
+    p.add_argument("out")
+    add_hull_args(p)
+    p.add_argument("--threshold", type=float, default=None, help="colour difference threshold (Lab units)")
+    add_fit_args(p)
+    add_paper_args(p, Options().refine)
+    add_reference_args(p)
+    p.add_argument("--no-avatar", action="store_true", help="stop after the skeleton (hull, slices, skeleton, metrics)")
+    p.set_defaults(func=cmd_reconstruct)
