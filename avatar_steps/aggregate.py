@@ -20,8 +20,13 @@ PAPER_TABLE = [  # the paper's Table 1
     ("Roberto", "roberto", "Real", 4, "256x512", "64x64x64"),
     ("Miki", "miki", "Real", 4, "256x512", "128x128x128"),
 ]
-PLOTTED = [("surface_mean_m", "mean surface error (mm)", 1000.0), ("paper_surface_mean_m", "paper's method (mm)", 1000.0), ("mpjpe_m", "joint error MPJPE (cm)", 100.0),
-           ("hull_iou", "hull IoU", 1.0), ("time_total_s", "time of all stages (s)", 1.0)]
+PLOTTED = [
+    ("surface_mean_m", "mean surface error (mm)", 1000.0),
+    ("paper_surface_mean_m", "paper's method (mm)", 1000.0),
+    ("mpjpe_m", "joint error MPJPE (cm)", 100.0),
+    ("hull_iou", "hull IoU", 1.0),
+    ("time_total_s", "time of all stages (s)", 1.0),
+]
 
 
 def row_of(dataset: str, views: int, resolution: int, metrics: dict) -> dict:
@@ -54,9 +59,30 @@ def write_table(rows: list, csv_path, md_path) -> None:
             w = csv.DictWriter(f, fieldnames=cols)
             w.writeheader()
             w.writerows(rows)
-    main = [c for c in ("dataset", "views", "resolution", "hull_iou", "mpjpe_m", "fit_mpjpe_m", "aligned_silhouette_iou_mean",
-                        "paper_surface_mean_m", "fit_surface_mean_m", "method", "surface_mean_m", "surface_p95_m", "fscore_1cm", "silhouette_iou_mean", "input_psnr_subject_db",
-                        "heldout_psnr_subject_db", "time_total_s", "failed") if c in cols]
+    main = [
+        c
+        for c in (
+            "dataset",
+            "views",
+            "resolution",
+            "hull_iou",
+            "mpjpe_m",
+            "fit_mpjpe_m",
+            "aligned_silhouette_iou_mean",
+            "paper_surface_mean_m",
+            "fit_surface_mean_m",
+            "method",
+            "surface_mean_m",
+            "surface_p95_m",
+            "fscore_1cm",
+            "silhouette_iou_mean",
+            "input_psnr_subject_db",
+            "heldout_psnr_subject_db",
+            "time_total_s",
+            "failed",
+        )
+        if c in cols
+    ]
     lines = ["| " + " | ".join(main) + " |", "|" + "---|" * len(main)]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r.get(c, "")) for c in main) + " |")
@@ -72,18 +98,27 @@ def _fmt(v) -> str:
 
 def paper_table(rows: list, path) -> None:
     """The paper's Table 1 reproduced, beside the numbers obtained here."""
-    lines = ["| Model | Type | Images | Image size | Visual hull | hull IoU | MPJPE (cm) | surface mean (mm), paper's "
-             "method | surface mean (mm), fit | MPJPE fit (cm) | silhouette IoU | PSNR subject (dB) | time (s) |",
-             "|" + "---|" * 13]
+    lines = [
+        "| Model | Type | Images | Image size | Visual hull | hull IoU | MPJPE (cm) | surface mean (mm), paper's "
+        "method | surface mean (mm), fit | MPJPE fit (cm) | silhouette IoU | PSNR subject (dB) | time (s) |",
+        "|" + "---|" * 13,
+    ]
     for model, name, kind, views, size, hull in PAPER_TABLE:
         res = int(hull.split("x")[0])
         r = next((r for r in rows if r["dataset"] == name and r["views"] == views and r["resolution"] == res), None)
         if r is None:
             vals = ["not run"] * 8
         else:
-            vals = [_num(r.get("hull_iou")), _num(r.get("mpjpe_m"), 100), _num(r.get("paper_surface_mean_m"), 1000),
-                    _num(r.get("fit_surface_mean_m"), 1000), _num(r.get("fit_mpjpe_m"), 100),
-                    _num(r.get("silhouette_iou_mean")), _num(r.get("input_psnr_subject_db")), _num(r.get("time_total_s"))]
+            vals = [
+                _num(r.get("hull_iou")),
+                _num(r.get("mpjpe_m"), 100),
+                _num(r.get("paper_surface_mean_m"), 1000),
+                _num(r.get("fit_surface_mean_m"), 1000),
+                _num(r.get("fit_mpjpe_m"), 100),
+                _num(r.get("silhouette_iou_mean")),
+                _num(r.get("input_psnr_subject_db")),
+                _num(r.get("time_total_s")),
+            ]
             if r.get("failed"):
                 vals[-1] += f" (failed: {r['failed'][:60]})"
         lines.append(f"| {model} | {kind} | {views} | {size} | {hull} | " + " | ".join(vals) + " |")
@@ -118,7 +153,7 @@ def plots(rows: list, out_dir) -> list:
                     mean = np.array([np.mean(v) for v in vals])
                     lo = np.array([np.min(v) for v in vals])
                     hi = np.array([np.max(v) for v in vals])
-                    line, = ax.plot(pts, mean, marker="o", label=f"{pop}, {other} {o}")
+                    (line,) = ax.plot(pts, mean, marker="o", label=f"{pop}, {other} {o}")
                     if any(len(v) > 1 for v in vals):
                         ax.fill_between(pts, lo, hi, alpha=0.2, color=line.get_color())
             ax.set_xlabel(label)

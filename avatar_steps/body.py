@@ -43,9 +43,21 @@ HANIM_TO_BONE = {
 
 # Body parts the paper divides; a vertex takes the part of its strongest bone.
 PARTS = (
-    "head", "neck", "torso",
-    "l_upperarm", "r_upperarm", "l_forearm", "r_forearm", "l_hand", "r_hand",
-    "l_thigh", "r_thigh", "l_shin", "r_shin", "l_foot", "r_foot",
+    "head",
+    "neck",
+    "torso",
+    "l_upperarm",
+    "r_upperarm",
+    "l_forearm",
+    "r_forearm",
+    "l_hand",
+    "r_hand",
+    "l_thigh",
+    "r_thigh",
+    "l_shin",
+    "r_shin",
+    "l_foot",
+    "r_foot",
 )
 
 # Parts whose detail (fingers, toes) silhouettes cannot resolve: reshaped as a whole.
@@ -108,11 +120,19 @@ def identity(shapes, vertex_indices=None) -> dict:
     a = m._assets
     shapes = np.asarray(shapes, np.float64).reshape(-1, 6)
     coeff, rest_skeleton = core._prepare_identity_state(
-        xp=m._runtime.xp, template_bone_heads=a.template_bone_heads, template_bone_tails=a.template_bone_tails,
-        bone_heads_blendshapes=a.bone_heads_blendshapes, bone_tails_blendshapes=a.bone_tails_blendshapes,
-        bone_rolls_rotmat=a.bone_rolls_rotmat, phenotype_mask=a.phenotype_mask, anchors=a.anchors,
-        y_axis=a.y_axis, degenerate_rotation=a.degenerate_rotation,
-        extrapolate_phenotypes=m.extrapolate_phenotypes, shape=shapes)
+        xp=m._runtime.xp,
+        template_bone_heads=a.template_bone_heads,
+        template_bone_tails=a.template_bone_tails,
+        bone_heads_blendshapes=a.bone_heads_blendshapes,
+        bone_tails_blendshapes=a.bone_tails_blendshapes,
+        bone_rolls_rotmat=a.bone_rolls_rotmat,
+        phenotype_mask=a.phenotype_mask,
+        anchors=a.anchors,
+        y_axis=a.y_axis,
+        degenerate_rotation=a.degenerate_rotation,
+        extrapolate_phenotypes=m.extrapolate_phenotypes,
+        shape=shapes,
+    )
     coeff = np.asarray(coeff)
     template = np.asarray(a.template_vertices)
     rest = np.repeat(template[None], len(shapes), axis=0)
@@ -145,7 +165,9 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None):
     # array per call) as one matrix product of the dense weights: 5 to 10 times faster.
     from body_models._common import skinning
 
-    T = np.asarray(m.prepare_pose(p["body_pose"], p["head_pose"], p["hand_pose"], identity=ident)["skinning_transforms"])
+    T = np.asarray(
+        m.prepare_pose(p["body_pose"], p["head_pose"], p["hand_pose"], identity=ident)["skinning_transforms"]
+    )
     rest = ident["rest_vertices"]
     if vertex_indices is not None:
         rest = rest[:, np.asarray(vertex_indices)]
@@ -154,8 +176,11 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None):
     blend = (W @ T[:, :, :3, :].transpose(1, 0, 2, 3).reshape(J, B * 12)).reshape(len(W), B, 3, 4).transpose(1, 0, 2, 3)
     x = rest.astype(np.float64)
     v = blend[..., 3] + blend[..., 0] * x[..., 0:1] + blend[..., 1] * x[..., 1:2] + blend[..., 2] * x[..., 2:3]
-    return np.asarray(skinning.apply_global_transform(v, p.get("global_rotation"), p.get("global_translation"),
-                                                      m.rotation_type, xp=np))
+    return np.asarray(
+        skinning.apply_global_transform(
+            v, p.get("global_rotation"), p.get("global_translation"), m.rotation_type, xp=np
+        )
+    )
 
 
 @lru_cache(maxsize=2)
@@ -256,8 +281,8 @@ class Posed:
     """A posed body before it is placed: world axes (Y up, facing +Z), root at the origin."""
 
     vertices: np.ndarray
-    transforms: np.ndarray   # (J, 4, 4) bone transforms, world axes
-    params: dict             # the body model's inputs (shape, body_pose, ...), for re-posing
+    transforms: np.ndarray  # (J, 4, 4) bone transforms, world axes
+    params: dict  # the body model's inputs (shape, body_pose, ...), for re-posing
 
 
 def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:

@@ -27,8 +27,9 @@ def focal_from_height(masks, angles, distance_m, camera_height_m, subject_height
         if len(rows) == 0:
             continue
         h_px = rows[-1] - rows[0] + 1
-        c = turntable_cameras([a], distance_m, camera_height_m, subject_height_m / 2, width, height, 1.0,
-                              principal_point=(0.0, 0.0))[0]
+        c = turntable_cameras(
+            [a], distance_m, camera_height_m, subject_height_m / 2, width, height, 1.0, principal_point=(0.0, 0.0)
+        )[0]
         uv, _ = c.project(np.array([[0.0, subject_height_m, 0.0], [0.0, 0.0, 0.0]]))
         span = uv[1, 1] - uv[0, 1]
         if span > 0:
@@ -99,9 +100,14 @@ def calibration_error(cams: list[Camera], truth: list[Camera], points: np.ndarra
             a, _ = c.project(points)
             b, _ = t.project(points)
             rep.append(float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1)))))
-    out = {"rotation_deg_max": max(rot), "centre_m_max": max(cen), "focal_rel_max": max(foc),
-           "per_view": {c.id: {"rotation_deg": r, "centre_m": e, "focal_rel": f}
-                        for c, r, e, f in zip(cams, rot, cen, foc)}}
+    out = {
+        "rotation_deg_max": max(rot),
+        "centre_m_max": max(cen),
+        "focal_rel_max": max(foc),
+        "per_view": {
+            c.id: {"rotation_deg": r, "centre_m": e, "focal_rel": f} for c, r, e, f in zip(cams, rot, cen, foc)
+        },
+    }
     if rep:
         out["reprojection_px_rms_mean"] = float(np.mean(rep))
         out["reprojection_px_rms_max"] = float(np.max(rep))

@@ -112,7 +112,7 @@ class Camera:
         M[:3, 3] = self.t
         return M
 
-    def with_size(self, width: int, height: int) -> "Camera":
+    def with_size(self, width: int, height: int) -> Camera:
         """The same camera with an image scaled to ``width`` x ``height``."""
         sx, sy = width / self.width, height / self.height
         S = np.diag([sx, sy, 1.0])
@@ -126,7 +126,7 @@ def _distort(xn: np.ndarray, d: np.ndarray) -> np.ndarray:
     k1, k2, p1, p2, k3 = (list(d) + [0.0] * 5)[:5]
     x, y = xn[..., 0], xn[..., 1]
     r2 = x * x + y * y
-    radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 ** 3
+    radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2**3
     xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
     yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
     return np.stack([xd, yd], axis=-1)

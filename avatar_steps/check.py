@@ -35,7 +35,7 @@ on the shipped specs and on copies of them damaged on purpose (``workflow/script
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -48,13 +48,10 @@ from avatar_steps.criteria import (
     CUT_FEET_SHARE,
     CUT_NOTE_SHARE,
     CUT_UNUSABLE_SHARE,
-    DISAGREE_DOUBTFUL,
     EXPLAINED_MIN,
     EXPLAINED_RATIO,
     MAX_AZIMUTH_GAP_DEG,
     MAX_DIRECTION_GAP_DEG,
-    MAX_ROLL_DEG,
-    MAX_SHIFT_PX,
     MIN_ARM_CLEAR_SHARE,
     MIN_VIEWS,
     OWN_MISSING,
@@ -62,60 +59,29 @@ from avatar_steps.criteria import (
     arm_clearance,
     body_level,
     border_pixels,
-    camera_offset,
     view_spread,
 )
 from avatar_steps.reference import silhouette_iou
 from avatar_steps.skeleton import SkeletonError
+from avatar_steps.verdict import VERDICTS, CheckResult, Reason, reason
 
-VERDICTS = ("good", "doubtful", "unusable")
-
-
-@dataclass
-class Reason:
-    """One finding: ``code`` (stable, for scripts), ``severity`` (unusable | doubtful | note: a note
-    leaves the verdict as it is), a one-line
-    ``message``, the ``view`` it concerns (or None), the measured ``value`` and its ``threshold``,
-    and further numbers in ``details``."""
-
-    code: str
-    severity: str
-    message: str
-    view: str | None = None
-    value: float | None = None
-    threshold: float | None = None
-    details: dict = field(default_factory=dict)
-
-
-@dataclass
-class CheckResult:
-    verdict: str
-    reasons: list
-    views: dict            # view id -> its numbers
-    summary: dict          # set-wide numbers
-
-    def codes(self) -> list:
-        return [r.code for r in self.reasons]
-
-    def reason(self, code: str):
-        """The first reason with this code, or None."""
-        return next((r for r in self.reasons if r.code == code), None)
-
-    def to_json(self) -> dict:
-        return {"verdict": self.verdict, "reasons": [asdict(r) for r in self.reasons],
-                "summary": self.summary, "views": self.views}
-
-    def lines(self) -> list:
-        out = [f"verdict: {self.verdict}"]
-        for r in self.reasons:
-            out.append(f"{r.severity}: {r.code}" + (f" [{r.view}]" if r.view else "") + f": {r.message}")
-        return out
-
-
-# ---------------------------------------------------------------- the criteria
-def _reason(code, severity, message, view=None, value=None, threshold=None, **details) -> Reason:
-    return Reason(code, severity, message, view, None if value is None else float(value),
-                  None if threshold is None else float(threshold), details)
+# Read as check.<name> by the steps, the tests and the calibration script.
+__all__ = [
+    "CAMERA_UNUSABLE_MISSING",
+    "CAMERA_UNUSABLE_PX",
+    "CHECK_RESOLUTION",
+    "CUT_NOTE_SHARE",
+    "EXPLAINED_MIN",
+    "MAX_DIRECTION_GAP_DEG",
+    "MIN_VIEWS",
+    "OWN_MISSING",
+    "UNUSABLE_MISSING",
+    "VERDICTS",
+    "CheckResult",
+    "Reason",
+    "check_dataset",
+    "check_folder",
+]
 
 
 @dataclass
@@ -126,7 +92,7 @@ class _Frame:
     cut: dict
     cams: list
     masks: list
-    offsets: list          # (top, left) pad of each view
+    offsets: list  # (top, left) pad of each view
 
 
 def _frame(cameras, masks, views) -> _Frame:
@@ -176,25 +142,43 @@ def _cut_by_frame(cameras, frame: _Frame, h_all, views, summary) -> list:
             continue
         ps = criteria.render(h_all, [frame.cams[i]])[0]
         t0, l0 = frame.offsets[i]
-        strips = {"top": ps[:t0], "bottom": ps[t0 + c.height:], "left": ps[:, :l0], "right": ps[:, l0 + c.width:]}
+        strips = {"top": ps[:t0], "bottom": ps[t0 + c.height :], "left": ps[:, :l0], "right": ps[:, l0 + c.width :]}
         total = max(int(ps.sum()), 1)
         for b in frame.cut[c.id]:
             lost = float(strips[b].sum() / total)
             level = criteria.cut_level(h_all, c, b)
             frac = None if (level is None or not top_m) else level / top_m
-            at = "" if frac is None else (f" at {body_level(frac)} ({level:.2f} m, {frac:.0%} of the height)"
-                                          if b in ("top", "bottom") else f" at the height of {body_level(frac)}")
+            at = (
+                ""
+                if frac is None
+                else (
+                    f" at {body_level(frac)} ({level:.2f} m, {frac:.0%} of the height)"
+                    if b in ("top", "bottom")
+                    else f" at the height of {body_level(frac)}"
+                )
+            )
             if b == "bottom":
                 sev = "unusable" if lost >= CUT_FEET_SHARE else "note"
                 thr = CUT_FEET_SHARE
             else:
                 sev = "unusable" if lost >= CUT_UNUSABLE_SHARE else "doubtful" if lost >= CUT_NOTE_SHARE else "note"
                 thr = CUT_UNUSABLE_SHARE if sev == "unusable" else CUT_NOTE_SHARE
-            out.append(_reason(
-                "cut_by_frame", sev, f"the subject {'is cut by' if sev != 'note' else 'touches'} the {b} border{at}: "
-                f"{views[c.id]['border_px'][b]} px on the border, {lost:.1%} of the subject outside the frame",
-                view=c.id, value=lost, threshold=thr, border=b, border_px=views[c.id]["border_px"][b],
-                level_m=level, level_fraction=frac, level_name=None if frac is None else body_level(frac)))
+            out.append(
+                reason(
+                    "cut_by_frame",
+                    sev,
+                    f"the subject {'is cut by' if sev != 'note' else 'touches'} the {b} border{at}: "
+                    f"{views[c.id]['border_px'][b]} px on the border, {lost:.1%} of the subject outside the frame",
+                    view=c.id,
+                    value=lost,
+                    threshold=thr,
+                    border=b,
+                    border_px=views[c.id]["border_px"][b],
+                    level_m=level,
+                    level_fraction=frac,
+                    level_name=None if frac is None else body_level(frac),
+                )
+            )
     return out
 
 
@@ -205,17 +189,22 @@ def _leave_one_out(cameras, own, frame: _Frame, resolution, margin_px, views):
     rest, loo_sil, loo_hulls = [], [], []
     for i, c in enumerate(cameras):
         others = [j for j in range(n) if j != i]
-        h_i, _ = criteria.carve([frame.cams[j] for j in others], [frame.masks[j] for j in others], resolution, margin_px)
+        h_i, _ = criteria.carve(
+            [frame.cams[j] for j in others], [frame.masks[j] for j in others], resolution, margin_px
+        )
         S = criteria.render(h_i, cameras)
         loo_sil.append(S[i])
         loo_hulls.append(h_i)
         miss_o = [criteria.share(criteria.core(own[j] & ~S[j]), own[j]) for j in others]
         rest.append(float(max(miss_o)))
-        views[c.id].update({
-            "loo_iou": silhouette_iou(S[i], own[i]),
-            "loo_uncovered": criteria.share(criteria.core(own[i] & ~S[i]), own[i]),
-            "loo_excess": criteria.share(criteria.core(S[i] & ~own[i]), own[i]),
-            "others_uncovered_without": rest[-1]})
+        views[c.id].update(
+            {
+                "loo_iou": silhouette_iou(S[i], own[i]),
+                "loo_uncovered": criteria.share(criteria.core(own[i] & ~S[i]), own[i]),
+                "loo_excess": criteria.share(criteria.core(S[i] & ~own[i]), own[i]),
+                "others_uncovered_without": rest[-1],
+            }
+        )
     return rest, loo_sil, loo_hulls
 
 
@@ -234,65 +223,46 @@ def _consistency(cameras, own, frame: _Frame, missing, h_all, resolution, margin
     explained = worst >= EXPLAINED_MIN and rest[k] <= EXPLAINED_RATIO * worst
     summary.update({"culprit": cameras[k].id if explained else None, "uncovered_without_culprit": rest[k]})
     if not explained:
-        return _disagreement(cameras, missing, worst), h_all
+        return criteria.disagreement(cameras, missing, worst), h_all
     vid = cameras[k].id
     others_max = max(missing[j] for j in range(n) if j != k)
     sev = "unusable" if worst >= UNUSABLE_MISSING else "doubtful"
     also = f" (or {', '.join(alt)}: they explain each other)" if alt else ""
-    det = {"uncovered_without": rest[k], "own_uncovered": missing[k], "others_uncovered": others_max,
-           "loo_iou": views[vid]["loo_iou"], "loo_excess": views[vid]["loo_excess"], "also_possible": alt}
+    det = {
+        "uncovered_without": rest[k],
+        "own_uncovered": missing[k],
+        "others_uncovered": others_max,
+        "loo_iou": views[vid]["loo_iou"],
+        "loo_excess": views[vid]["loo_excess"],
+        "also_possible": alt,
+    }
     if missing[k] >= OWN_MISSING and others_max >= OWN_MISSING:
-        found = _camera_misaligned(loo_sil[k], own[k], cameras[k], worst, also, det)
+        found = criteria.camera_misaligned(loo_sil[k], own[k], cameras[k], worst, also, det)
     elif missing[k] < OWN_MISSING:
         hit = cameras[int(np.argmax(missing))].id
-        found = _reason("mask_lacks_part", sev,
-                        f"the mask lacks what the other views show: it carves {worst:.1%} of {hit}'s silhouette away "
-                        f"({rest[k]:.1%} without it){also}",
-                        view=vid, value=worst, threshold=UNUSABLE_MISSING if sev == "unusable" else EXPLAINED_MIN,
-                        **det)
+        found = reason(
+            "mask_lacks_part",
+            sev,
+            f"the mask lacks what the other views show: it carves {worst:.1%} of {hit}'s silhouette away "
+            f"({rest[k]:.1%} without it){also}",
+            view=vid,
+            value=worst,
+            threshold=UNUSABLE_MISSING if sev == "unusable" else EXPLAINED_MIN,
+            **det,
+        )
     else:
         # The hull is an intersection: what the other views rule out never reaches it.
-        found = _reason("mask_extra_region", "doubtful",
-                        f"the mask holds a region ({missing[k]:.1%} of it) that the other views rule out (the hull drops "
-                        f"it; the colour stage may not){also}",
-                        view=vid, value=missing[k], threshold=EXPLAINED_MIN, **det)
+        found = reason(
+            "mask_extra_region",
+            "doubtful",
+            f"the mask holds a region ({missing[k]:.1%} of it) that the other views rule out (the hull drops "
+            f"it; the colour stage may not){also}",
+            view=vid,
+            value=missing[k],
+            threshold=EXPLAINED_MIN,
+            **det,
+        )
     return [found], loo_hulls[k]
-
-
-def _camera_misaligned(sil, mask, cam, worst, also, det) -> Reason:
-    """Camera offset: the culprit's mask and the others' hull both uncovered; re-registering the view
-    (``sil``, the others' hull through it, against its ``mask``) gives the camera's error."""
-    off = camera_offset(sil, mask, cam)
-    shift = float(np.hypot(*off["shift_px"]))
-    bad_cam = shift >= CAMERA_UNUSABLE_PX or worst >= CAMERA_UNUSABLE_MISSING
-    det.update({"offset": off, "shift_px": shift})
-    if off["iou_after"] >= 0.5:
-        how = (f"their hull matches this mask only after turning the camera by about "
-               f"{off['rotation_deg']:.1f} degrees (pan {off['pan_deg']:.1f}, tilt {off['tilt_deg']:.1f}, "
-               f"roll {off['roll_deg']:.0f}; IoU {off['iou_before']:.2f} -> {off['iou_after']:.2f})")
-    else:
-        bad_cam = True
-        how = (f"no shift or roll of up to {MAX_SHIFT_PX} px / {MAX_ROLL_DEG:.0f} degrees lays this mask on "
-               f"their hull (IoU {off['iou_after']:.2f}): the camera is far off, or looks elsewhere")
-    return _reason("camera_misaligned", "unusable" if bad_cam else "doubtful",
-                   f"the camera disagrees with the other views: {how}; {worst:.1%} of a silhouette is carved away{also}",
-                   view=cam.id, value=shift, threshold=CAMERA_UNUSABLE_PX, rotation_deg=off["rotation_deg"],
-                   uncovered=worst, **det)
-
-
-def _disagreement(cameras, missing, worst) -> list:
-    """Uncovered pixels that no single view explains: the views disagree."""
-    if worst < DISAGREE_DOUBTFUL:
-        return []
-    n = len(cameras)
-    bad = [cameras[i].id for i in range(n) if missing[i] >= DISAGREE_DOUBTFUL]
-    sev = "unusable" if worst >= UNUSABLE_MISSING else "doubtful"
-    return [_reason(
-        "views_disagree", sev,
-        f"no single hull explains the silhouettes: up to {worst:.1%} of a mask ({', '.join(bad)}) is carved "
-        "away by other views, and no one view is to blame (calibration or segmentation errors in several)",
-        view=cameras[int(np.argmax(missing))].id, value=worst,
-        threshold=UNUSABLE_MISSING if sev == "unusable" else DISAGREE_DOUBTFUL, views_affected=bad)]
 
 
 def _views_and_spread(cameras, h_free, views, summary) -> list:
@@ -308,18 +278,40 @@ def _views_and_spread(cameras, h_free, views, summary) -> list:
         views[c.id]["azimuth_deg"] = a
     summary.update({k: v for k, v in spread.items() if k != "azimuths_deg"})
     if n < MIN_VIEWS:
-        out.append(_reason("too_few_views", "unusable", f"{n} view{'s' if n != 1 else ''}: a hull needs at least "
-                           f"{MIN_VIEWS} (two views carve a prism, not a body)", value=n, threshold=MIN_VIEWS))
+        out.append(
+            reason(
+                "too_few_views",
+                "unusable",
+                f"{n} view{'s' if n != 1 else ''}: a hull needs at least "
+                f"{MIN_VIEWS} (two views carve a prism, not a body)",
+                value=n,
+                threshold=MIN_VIEWS,
+            )
+        )
     else:
         if spread["max_gap_deg"] > MAX_AZIMUTH_GAP_DEG:
-            out.append(_reason("views_one_sided", "doubtful", f"the views leave a gap of {spread['max_gap_deg']:.0f} "
-                               "degrees around the subject: one side is never seen", value=spread["max_gap_deg"],
-                               threshold=MAX_AZIMUTH_GAP_DEG))
+            out.append(
+                reason(
+                    "views_one_sided",
+                    "doubtful",
+                    f"the views leave a gap of {spread['max_gap_deg']:.0f} "
+                    "degrees around the subject: one side is never seen",
+                    value=spread["max_gap_deg"],
+                    threshold=MAX_AZIMUTH_GAP_DEG,
+                )
+            )
         if spread["max_direction_gap_deg"] > MAX_DIRECTION_GAP_DEG:
-            out.append(_reason(
-                "few_directions", "doubtful", f"the view directions (modulo 180 degrees: opposite views see the same "
-                f"outline) leave a gap of {spread['max_direction_gap_deg']:.0f} degrees: limbs may join the torso "
-                "in the hull", value=spread["max_direction_gap_deg"], threshold=MAX_DIRECTION_GAP_DEG))
+            out.append(
+                reason(
+                    "few_directions",
+                    "doubtful",
+                    f"the view directions (modulo 180 degrees: opposite views see the same "
+                    f"outline) leave a gap of {spread['max_direction_gap_deg']:.0f} degrees: limbs may join the torso "
+                    "in the hull",
+                    value=spread["max_direction_gap_deg"],
+                    threshold=MAX_DIRECTION_GAP_DEG,
+                )
+            )
     return out
 
 
@@ -330,9 +322,17 @@ def _pose(h_all, cameras, views, summary) -> list:
     sk = pipeline.pose_stage(h_all.occupancy, h_all.grid).skeleton
     if isinstance(sk, SkeletonError):
         summary["pose"] = f"{sk.part}: {sk.expected}"
-        out.append(_reason("pose_refused", "doubtful", f"the pose stage cannot read the hull as one standing person: "
-                           f"{sk.part}: {sk.expected} (self-occlusion, or limbs that no view separates)", value=None,
-                           part=sk.part, expected=sk.expected))
+        out.append(
+            reason(
+                "pose_refused",
+                "doubtful",
+                f"the pose stage cannot read the hull as one standing person: "
+                f"{sk.part}: {sk.expected} (self-occlusion, or limbs that no view separates)",
+                value=None,
+                part=sk.part,
+                expected=sk.expected,
+            )
+        )
         return out
     summary["pose"] = "ok"
     clear = arm_clearance(sk.joints, sk.forward, cameras)
@@ -345,14 +345,24 @@ def _pose(h_all, cameras, views, summary) -> list:
         share = float(np.mean(vals))
         summary[f"{name}_forearm_clear_share"] = share
         if share < MIN_ARM_CLEAR_SHARE:
-            out.append(_reason("arm_hidden", "doubtful", f"the {name} forearm is clear of the torso in {sum(vals)} of "
-                               f"{len(vals)} views: it merges with the torso in most views (self-occlusion)",
-                               value=share, threshold=MIN_ARM_CLEAR_SHARE, side=name))
+            out.append(
+                reason(
+                    "arm_hidden",
+                    "doubtful",
+                    f"the {name} forearm is clear of the torso in {sum(vals)} of "
+                    f"{len(vals)} views: it merges with the torso in most views (self-occlusion)",
+                    value=share,
+                    threshold=MIN_ARM_CLEAR_SHARE,
+                    side=name,
+                )
+            )
     return out
 
 
 # ---------------------------------------------------------------- the check
-def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px: int = 0, pose: bool = True) -> CheckResult:
+def check_dataset(
+    cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px: int = 0, pose: bool = True
+) -> CheckResult:
     """Judge a set of views: ``cameras`` (list of :class:`Camera`) and their silhouettes ``masks``
     ((H, W) bool each, as the pipeline would carve them). ``margin_px`` grows the silhouettes
     before carving, as the pipeline does for a rough calibration. Pure: reads and writes no file.
@@ -386,8 +396,13 @@ def check_dataset(cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px:
     return CheckResult(verdict, reasons, views, summary)
 
 
-def check_folder(path, views: int | None = None, resolution: int = CHECK_RESOLUTION, margin_px: int = 0,
-                 threshold: float | None = None) -> CheckResult:
+def check_folder(
+    path,
+    views: int | None = None,
+    resolution: int = CHECK_RESOLUTION,
+    margin_px: int = 0,
+    threshold: float | None = None,
+) -> CheckResult:
     """Check a dataset folder as the pipeline would read it: masks given or segmented against the
     plates (``dataset.segment_views``), cameras given or roughly calibrated
     (``dataset.dataset_cameras``), ``views`` of them taken evenly. Bad input raises

@@ -47,7 +47,7 @@ def cmd_guard(args) -> None:
         if rc == 0:
             return
         lines = [line for line in err.getvalue().strip().splitlines() if line.startswith("error:")]
-        msg = lines[-1][len("error: "):] if lines else f"{cmd[0]} failed"
+        msg = lines[-1][len("error: ") :] if lines else f"{cmd[0]} failed"
         io.write_json(marker, {"stage": cmd[0], "error": msg})
     for o in args.outputs:
         p = Path(o)

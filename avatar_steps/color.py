@@ -22,8 +22,9 @@ from avatar_steps.reference import silhouette_iou
 from avatar_steps.render import MeshRenderer, vertex_normals
 
 
-def vertex_colors(vertices, faces, cameras, images, masks, edge_px: float = 6.0, power: float = 2.0,
-                  depth_tol: float = 0.01):
+def vertex_colors(
+    vertices, faces, cameras, images, masks, edge_px: float = 6.0, power: float = 2.0, depth_tol: float = 0.01
+):
     """Per-vertex RGB (N, 3) uint8 and the number of views that coloured each vertex.
 
     ``images``: (H, W, 3) uint8 per camera; ``masks``: the subject's silhouettes.
@@ -49,7 +50,7 @@ def vertex_colors(vertices, faces, cameras, images, masks, edge_px: float = 6.0,
         sight /= np.linalg.norm(sight, axis=1, keepdims=True)
         cos = np.clip(np.einsum("ij,ij->i", normals[idx], sight), 0, 1)
         inside = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 5)
-        w = cos ** power * np.clip(inside[pi[:, 1], pi[:, 0]] / edge_px, 0, 1)
+        w = cos**power * np.clip(inside[pi[:, 1], pi[:, 0]] / edge_px, 0, 1)
         keep = w > 1e-6
         idx, w = idx[keep], w[keep]
         mx = uv[idx, 0].astype(np.float32).reshape(-1, 1)
@@ -69,8 +70,8 @@ def vertex_colors(vertices, faces, cameras, images, masks, edge_px: float = 6.0,
 def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
     """Peak signal-to-noise ratio (dB, peak 255) of two RGB images over ``mask``."""
     d = (a.astype(np.float64) - b.astype(np.float64))[mask]
-    mse = float(np.mean(d ** 2)) if d.size else 0.0
-    return float("inf") if mse == 0 else float(10 * np.log10(255.0 ** 2 / mse))
+    mse = float(np.mean(d**2)) if d.size else 0.0
+    return float("inf") if mse == 0 else float(10 * np.log10(255.0**2 / mse))
 
 
 def compare_views(vertices, faces, colors, cameras, images, plates, masks) -> list:

@@ -18,6 +18,7 @@ import numpy as np
 from avatar_steps import hull
 from avatar_steps.cameras import Camera
 from avatar_steps.reference import silhouette_iou, silhouettes
+from avatar_steps.verdict import Reason, reason
 
 # ---------------------------------------------------------------- thresholds
 #: Resolution of the check's hulls: 128^3 (1.2-1.5 cm voxels on a standing person). The undamaged
@@ -144,8 +145,12 @@ def view_spread(cameras, centre) -> dict:
 
 
 def border_pixels(mask: np.ndarray) -> dict:
-    return {"top": int(mask[0].sum()), "bottom": int(mask[-1].sum()),
-            "left": int(mask[:, 0].sum()), "right": int(mask[:, -1].sum())}
+    return {
+        "top": int(mask[0].sum()),
+        "bottom": int(mask[-1].sum()),
+        "left": int(mask[:, 0].sum()),
+        "right": int(mask[:, -1].sum()),
+    }
 
 
 def pad_view(cam: Camera, mask: np.ndarray, borders, pad_x: int, pad_y: int):
@@ -159,7 +164,11 @@ def pad_view(cam: Camera, mask: np.ndarray, borders, pad_x: int, pad_y: int):
     K = cam.K.copy()
     K[0, 2] += left
     K[1, 2] += top
-    return Camera(cam.id, cam.width + left + right, cam.height + top + bottom, K, cam.R, cam.t, cam.dist), m, (top, left)
+    return (
+        Camera(cam.id, cam.width + left + right, cam.height + top + bottom, K, cam.R, cam.t, cam.dist),
+        m,
+        (top, left),
+    )
 
 
 def carve(cameras, masks, resolution, margin_px):
@@ -200,20 +209,41 @@ def camera_offset(sil: np.ndarray, mask: np.ndarray, cam: Camera) -> dict:
         union = ns + M.sum() - inter
         iou = np.where(union > 0, inter / np.maximum(union, 1), 0)
         oy, ox = h - 1, w - 1  # zero shift in the 'full' output
-        win = iou[max(oy - MAX_SHIFT_PX, 0):oy + MAX_SHIFT_PX + 1, max(ox - MAX_SHIFT_PX, 0):ox + MAX_SHIFT_PX + 1]
+        win = iou[max(oy - MAX_SHIFT_PX, 0) : oy + MAX_SHIFT_PX + 1, max(ox - MAX_SHIFT_PX, 0) : ox + MAX_SHIFT_PX + 1]
         j, i = np.unravel_index(int(np.argmax(win)), win.shape)
         if win[j, i] > best[0] + 1e-6:
-            best = (float(win[j, i]), float(i + max(ox - MAX_SHIFT_PX, 0) - ox), float(j + max(oy - MAX_SHIFT_PX, 0) - oy),
-                    float(roll))
+            best = (
+                float(win[j, i]),
+                float(i + max(ox - MAX_SHIFT_PX, 0) - ox),
+                float(j + max(oy - MAX_SHIFT_PX, 0) - oy),
+                float(roll),
+            )
     iou, dx, dy, roll = best
     pan = float(np.degrees(np.arctan2(dx, cam.K[0, 0])))
     tilt = float(np.degrees(np.arctan2(dy, cam.K[1, 1])))
-    return {"iou_before": before, "iou_after": iou, "shift_px": [dx, dy], "roll_deg": roll,
-            "pan_deg": pan, "tilt_deg": tilt, "rotation_deg": float(np.sqrt(pan ** 2 + tilt ** 2 + roll ** 2))}
+    return {
+        "iou_before": before,
+        "iou_after": iou,
+        "shift_px": [dx, dy],
+        "roll_deg": roll,
+        "pan_deg": pan,
+        "tilt_deg": tilt,
+        "rotation_deg": float(np.sqrt(pan**2 + tilt**2 + roll**2)),
+    }
 
 
-LEVELS = ((0.06, "the feet"), (0.2, "the shins"), (0.33, "the knees"), (0.47, "the thighs"), (0.56, "the hips"),
-          (0.7, "the waist"), (0.8, "the chest"), (0.86, "the shoulders"), (0.89, "the neck"), (1.01, "the head"))
+LEVELS = (
+    (0.06, "the feet"),
+    (0.2, "the shins"),
+    (0.33, "the knees"),
+    (0.47, "the thighs"),
+    (0.56, "the hips"),
+    (0.7, "the waist"),
+    (0.8, "the chest"),
+    (0.86, "the shoulders"),
+    (0.89, "the neck"),
+    (1.01, "the head"),
+)
 
 
 def body_level(fraction: float) -> str:
@@ -287,3 +317,56 @@ def arm_clearance(joints: dict, forward, cameras) -> dict:
             row[side] = bool(all(cv2.pointPolygonTest(poly, (float(a), float(b)), False) < 0 for a, b in uv))
         out[cam.id] = row
     return out
+
+
+def camera_misaligned(sil, mask, cam, worst, also, det) -> Reason:
+    """Camera offset: the culprit's mask and the others' hull both uncovered; re-registering the view
+    (``sil``, the others' hull through it, against its ``mask``) gives the camera's error."""
+    off = camera_offset(sil, mask, cam)
+    shift = float(np.hypot(*off["shift_px"]))
+    bad_cam = shift >= CAMERA_UNUSABLE_PX or worst >= CAMERA_UNUSABLE_MISSING
+    det.update({"offset": off, "shift_px": shift})
+    if off["iou_after"] >= 0.5:
+        how = (
+            f"their hull matches this mask only after turning the camera by about "
+            f"{off['rotation_deg']:.1f} degrees (pan {off['pan_deg']:.1f}, tilt {off['tilt_deg']:.1f}, "
+            f"roll {off['roll_deg']:.0f}; IoU {off['iou_before']:.2f} -> {off['iou_after']:.2f})"
+        )
+    else:
+        bad_cam = True
+        how = (
+            f"no shift or roll of up to {MAX_SHIFT_PX} px / {MAX_ROLL_DEG:.0f} degrees lays this mask on "
+            f"their hull (IoU {off['iou_after']:.2f}): the camera is far off, or looks elsewhere"
+        )
+    return reason(
+        "camera_misaligned",
+        "unusable" if bad_cam else "doubtful",
+        f"the camera disagrees with the other views: {how}; {worst:.1%} of a silhouette is carved away{also}",
+        view=cam.id,
+        value=shift,
+        threshold=CAMERA_UNUSABLE_PX,
+        rotation_deg=off["rotation_deg"],
+        uncovered=worst,
+        **det,
+    )
+
+
+def disagreement(cameras, missing, worst) -> list:
+    """Uncovered pixels that no single view explains: the views disagree."""
+    if worst < DISAGREE_DOUBTFUL:
+        return []
+    n = len(cameras)
+    bad = [cameras[i].id for i in range(n) if missing[i] >= DISAGREE_DOUBTFUL]
+    sev = "unusable" if worst >= UNUSABLE_MISSING else "doubtful"
+    return [
+        reason(
+            "views_disagree",
+            sev,
+            f"no single hull explains the silhouettes: up to {worst:.1%} of a mask ({', '.join(bad)}) is carved "
+            "away by other views, and no one view is to blame (calibration or segmentation errors in several)",
+            view=cameras[int(np.argmax(missing))].id,
+            value=worst,
+            threshold=UNUSABLE_MISSING if sev == "unusable" else DISAGREE_DOUBTFUL,
+            views_affected=bad,
+        )
+    ]

@@ -170,6 +170,6 @@ def add_object(root, view: str, size_px=(36, 44), color=(60, 50, 40)) -> dict:
     x0, y0 = max(right - 2, 0), max(bottom - h + 1, 0)
     ip = ds.image_path(view)
     img = io.read_image(ip)
-    img[y0:bottom + 1, x0:x0 + w] = np.asarray(color, np.uint8)
+    img[y0 : bottom + 1, x0 : x0 + w] = np.asarray(color, np.uint8)
     _write_like(ip, img)
     return {"damage": "add_object", "view": view, "box": [x0, y0, w, h]}

@@ -35,8 +35,7 @@ class Dataset:
     def cameras(self) -> list[Camera]:
         """The cameras of the listed views, in the order of ``dataset.yaml``."""
         path = self.root / "cameras.json"
-        require(path.is_file(), path, "(file)",
-                "cameras.json (a captured set without it needs a calibration first)")
+        require(path.is_file(), path, "(file)", "cameras.json (a captured set without it needs a calibration first)")
         by_id = {c.id: c for c in read_cameras(path)}
         for v in self.view_ids:
             require(v in by_id, path, "views", f"a camera for view '{v}' listed in dataset.yaml")
@@ -78,10 +77,18 @@ def view_sizes(dataset: Dataset) -> list[tuple[str, int, int]]:
     if (dataset.root / "cameras.json").is_file():
         return [(c.id, c.width, c.height) for c in dataset.cameras()]
     tt = dataset.meta.get("turntable")
-    require(tt is not None, dataset.root / "cameras.json", "(file)",
-            "cameras.json, or a turntable block in dataset.yaml (docs/conventions.md)")
-    require(len(tt["angles_deg"]) == len(dataset.view_ids), dataset.meta_path, "turntable.angles_deg",
-            f"one angle per view ({len(dataset.view_ids)} views, {len(tt['angles_deg'])} angles)")
+    require(
+        tt is not None,
+        dataset.root / "cameras.json",
+        "(file)",
+        "cameras.json, or a turntable block in dataset.yaml (docs/conventions.md)",
+    )
+    require(
+        len(tt["angles_deg"]) == len(dataset.view_ids),
+        dataset.meta_path,
+        "turntable.angles_deg",
+        f"one angle per view ({len(dataset.view_ids)} views, {len(tt['angles_deg'])} angles)",
+    )
     if "image_size" in tt:
         w, h = tt["image_size"]
     else:
@@ -135,13 +142,21 @@ def segment_views(dataset: Dataset, cams, params, images: list | None = None):
             src = mp
         else:
             bp = dataset.background_path(c.id)
-            require(bp is not None, dataset.root / "backgrounds" / f"{c.id}.png", "background",
-                    f"a background plate for view '{c.id}' (or a given mask in masks/)")
+            require(
+                bp is not None,
+                dataset.root / "backgrounds" / f"{c.id}.png",
+                "background",
+                f"a background plate for view '{c.id}' (or a given mask in masks/)",
+            )
             plate = read_image(bp, size, field="background")
             m = silhouette.segment(img, plate, params)
             src = dataset.image_path(c.id)
-        require(bool(m.any()), src, "silhouette",
-                "a subject in view (the silhouette is empty: check the plate or the segment threshold)")
+        require(
+            bool(m.any()),
+            src,
+            "silhouette",
+            "a subject in view (the silhouette is empty: check the plate or the segment threshold)",
+        )
         return img, m
 
     try:

@@ -41,9 +41,9 @@ def subject_part_maps(cameras, masks, hull_vertices, hull_faces, hull_parts) -> 
         # Silhouette pixels outside the rendered hull: the nearest labelled pixel's part. Every
         # labelled pixel lies in the box of both, so the transform of the box is the image's.
         x, y, w, h = cv2.boundingRect((known | m).view(np.uint8))
-        _, (ri, ci) = distance_transform_edt(~known[y:y + h, x:x + w], return_indices=True)
+        _, (ri, ci) = distance_transform_edt(~known[y : y + h, x : x + w], return_indices=True)
         part = np.full(m.shape, -1, np.int8)
-        part[y:y + h, x:x + w] = np.where(m[y:y + h, x:x + w], lab[ri + y, ci + x], -1)
+        part[y : y + h, x : x + w] = np.where(m[y : y + h, x : x + w], lab[ri + y, ci + x], -1)
         out.append(part)
     r.release()
     return out

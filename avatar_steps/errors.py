@@ -1,4 +1,4 @@
-"""The one error type for bad input, so that the CLI can print one clear line."""
+"""The error types: bad input (one clear line on the command line) and a refused skeleton."""
 
 from __future__ import annotations
 
@@ -21,3 +21,12 @@ def require(condition: bool, file, field: str, expected: str) -> None:
     """Raise :class:`InputError` unless ``condition`` holds."""
     if not condition:
         raise InputError(file, field, expected)
+
+
+class SkeletonError(ValueError):
+    """The hull cannot be read as one standing person; says which part was not found."""
+
+    def __init__(self, part: str, expected: str):
+        self.part = part
+        self.expected = expected
+        super().__init__(f"{part}: {expected}")

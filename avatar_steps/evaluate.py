@@ -26,9 +26,9 @@ def voxelize_mesh(vertices: np.ndarray, faces: np.ndarray, grid: Grid) -> np.nda
     # Slabs of X planes, a few million points each, to bound the memory at fine grids.
     step = max(1, int(4e6 // (len(ys) * len(zs))))
     for i in range(0, len(xs), step):
-        P = np.stack(np.meshgrid(xs[i:i + step], ys, zs, indexing="ij"), axis=-1).reshape(-1, 3).astype(np.float32)
+        P = np.stack(np.meshgrid(xs[i : i + step], ys, zs, indexing="ij"), axis=-1).reshape(-1, 3).astype(np.float32)
         occ = scene.compute_occupancy(o3d.core.Tensor(P), nsamples=3).numpy()
-        out[i:i + step] = occ.reshape(-1, len(ys), len(zs)) > 0.5
+        out[i : i + step] = occ.reshape(-1, len(ys), len(zs)) > 0.5
     return out
 
 
@@ -61,13 +61,15 @@ def distance_to(vertices, faces, points) -> np.ndarray:
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, np.float32)),
-                        o3d.core.Tensor(np.asarray(faces, np.uint32)))
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32))
+    )
     return scene.compute_distance(o3d.core.Tensor(np.asarray(points, np.float32))).numpy().astype(np.float64)
 
 
-def surface_metrics(vertices, faces, truth_vertices, truth_faces, n: int = 100_000, seed: int = 0,
-                    threshold: float = 0.01) -> dict:
+def surface_metrics(
+    vertices, faces, truth_vertices, truth_faces, n: int = 100_000, seed: int = 0, threshold: float = 0.01
+) -> dict:
     """Symmetric surface distances (metres) between a mesh and the truth, with Open3D.
 
     Points are sampled uniformly by area on both surfaces; each is measured to
@@ -78,7 +80,7 @@ def surface_metrics(vertices, faces, truth_vertices, truth_faces, n: int = 100_0
     a = sample_surface(vertices, faces, n, seed)
     b = sample_surface(truth_vertices, truth_faces, n, seed + 1)
     d_ab = distance_to(truth_vertices, truth_faces, a)  # mesh -> truth (precision)
-    d_ba = distance_to(vertices, faces, b)              # truth -> mesh (recall)
+    d_ba = distance_to(vertices, faces, b)  # truth -> mesh (recall)
     d = np.concatenate([d_ab, d_ba])
     p, r = float((d_ab < threshold).mean()), float((d_ba < threshold).mean())
     return {

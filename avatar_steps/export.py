@@ -22,8 +22,25 @@ from avatar_steps import body as body_mod
 from avatar_steps.io import atomic_path
 from avatar_steps.render import vertex_normals
 
-JOINT_ORDER = ["HumanoidRoot", "sacroiliac", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle",
-               "vl1", "vc7", "skullbase", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow", "r_wrist"]
+JOINT_ORDER = [
+    "HumanoidRoot",
+    "sacroiliac",
+    "l_hip",
+    "l_knee",
+    "l_ankle",
+    "r_hip",
+    "r_knee",
+    "r_ankle",
+    "vl1",
+    "vc7",
+    "skullbase",
+    "l_shoulder",
+    "l_elbow",
+    "l_wrist",
+    "r_shoulder",
+    "r_elbow",
+    "r_wrist",
+]
 
 
 def hanim_of_bones() -> np.ndarray:
@@ -32,7 +49,7 @@ def hanim_of_bones() -> np.ndarray:
     names, parents = rig.names, rig.parents
     bone_to_joint = {b: JOINT_ORDER.index(h) for h, b in body_mod.HANIM_TO_BONE.items()}
     out = np.zeros(len(names), int)
-    for i, n in enumerate(names):
+    for i in range(len(names)):
         j = i
         while j >= 0 and names[j] not in bone_to_joint:
             j = parents[j]
@@ -74,14 +91,14 @@ def skin_weights(map_faces=None, map_bary=None, k: int = 4) -> tuple[np.ndarray,
 
 @dataclass
 class SkinnedAvatar:
-    vertices: np.ndarray      # (N, 3) bind pose
+    vertices: np.ndarray  # (N, 3) bind pose
     faces: np.ndarray
-    colors: np.ndarray        # (N, 3) uint8
+    colors: np.ndarray  # (N, 3) uint8
     joint_names: list
     joint_positions: np.ndarray  # (J, 3) bind pose, world
-    parents: list             # index of each joint's parent, -1 for the root
-    joints: np.ndarray        # (N, 4)
-    weights: np.ndarray       # (N, 4)
+    parents: list  # index of each joint's parent, -1 for the root
+    joints: np.ndarray  # (N, 4)
+    weights: np.ndarray  # (N, 4)
 
 
 def write_glb(path, av: SkinnedAvatar) -> None:
@@ -91,15 +108,22 @@ def write_glb(path, av: SkinnedAvatar) -> None:
     V = av.vertices.astype(np.float32)
     N = vertex_normals(av.vertices, av.faces).astype(np.float32)
     C = np.hstack([av.colors, np.full((len(V), 1), 255, np.uint8)]).astype(np.uint8)
-    I = av.faces.astype(np.uint32).ravel()
+    IDX = av.faces.astype(np.uint32).ravel()
     JN = av.joints.astype(np.uint16)
     WT = av.weights.astype(np.float32)
     ibm = np.tile(np.eye(4, dtype=np.float32), (len(av.joint_names), 1, 1))
     ibm[:, :3, 3] = -av.joint_positions
     # glTF matrices are column-major: the transpose's bytes.
     IBM = np.ascontiguousarray(ibm.transpose(0, 2, 1)).astype(np.float32)
-    chunks = [(V, g.ARRAY_BUFFER), (N, g.ARRAY_BUFFER), (C, g.ARRAY_BUFFER), (JN, g.ARRAY_BUFFER),
-              (WT, g.ARRAY_BUFFER), (I, g.ELEMENT_ARRAY_BUFFER), (IBM, None)]
+    chunks = [
+        (V, g.ARRAY_BUFFER),
+        (N, g.ARRAY_BUFFER),
+        (C, g.ARRAY_BUFFER),
+        (JN, g.ARRAY_BUFFER),
+        (WT, g.ARRAY_BUFFER),
+        (IDX, g.ELEMENT_ARRAY_BUFFER),
+        (IBM, None),
+    ]
     blob = b""
     views = []
     for arr, target in chunks:
@@ -109,17 +133,19 @@ def write_glb(path, av: SkinnedAvatar) -> None:
         views.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data), target=target))
         blob += data
     acc = [
-        g.Accessor(bufferView=0, componentType=g.FLOAT, count=len(V), type=g.VEC3,
-                   min=V.min(0).tolist(), max=V.max(0).tolist()),
+        g.Accessor(
+            bufferView=0, componentType=g.FLOAT, count=len(V), type=g.VEC3, min=V.min(0).tolist(), max=V.max(0).tolist()
+        ),
         g.Accessor(bufferView=1, componentType=g.FLOAT, count=len(V), type=g.VEC3),
         g.Accessor(bufferView=2, componentType=g.UNSIGNED_BYTE, count=len(V), type=g.VEC4, normalized=True),
         g.Accessor(bufferView=3, componentType=g.UNSIGNED_SHORT, count=len(V), type=g.VEC4),
         g.Accessor(bufferView=4, componentType=g.FLOAT, count=len(V), type=g.VEC4),
-        g.Accessor(bufferView=5, componentType=g.UNSIGNED_INT, count=len(I), type=g.SCALAR),
+        g.Accessor(bufferView=5, componentType=g.UNSIGNED_INT, count=len(IDX), type=g.SCALAR),
         g.Accessor(bufferView=6, componentType=g.FLOAT, count=len(av.joint_names), type=g.MAT4),
     ]
-    prim = g.Primitive(attributes=g.Attributes(POSITION=0, NORMAL=1, COLOR_0=2, JOINTS_0=3, WEIGHTS_0=4),
-                       indices=5, material=0)
+    prim = g.Primitive(
+        attributes=g.Attributes(POSITION=0, NORMAL=1, COLOR_0=2, JOINTS_0=3, WEIGHTS_0=4), indices=5, material=0
+    )
     nj = len(av.joint_names)
     nodes = [g.Node(name="avatar", mesh=0, skin=0)]
     for j, name in enumerate(av.joint_names):
@@ -134,8 +160,13 @@ def write_glb(path, av: SkinnedAvatar) -> None:
         scenes=[g.Scene(nodes=[0, root])],
         nodes=nodes,
         meshes=[g.Mesh(name="avatar", primitives=[prim])],
-        materials=[g.Material(name="vertex colours", doubleSided=True,
-                              pbrMetallicRoughness=g.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=1.0))],
+        materials=[
+            g.Material(
+                name="vertex colours",
+                doubleSided=True,
+                pbrMetallicRoughness=g.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=1.0),
+            )
+        ],
         skins=[g.Skin(name="HAnim", joints=[1 + j for j in range(nj)], inverseBindMatrices=6, skeleton=root)],
         accessors=acc,
         bufferViews=views,
@@ -156,7 +187,9 @@ def read_glb(path) -> tuple:
     def arr(i, dtype, width):
         a = gl.accessors[i]
         v = gl.bufferViews[a.bufferView]
-        return np.frombuffer(blob, dtype, count=a.count * width, offset=v.byteOffset + (a.byteOffset or 0)).reshape(a.count, width)
+        return np.frombuffer(blob, dtype, count=a.count * width, offset=v.byteOffset + (a.byteOffset or 0)).reshape(
+            a.count, width
+        )
 
     prim = gl.meshes[0].primitives[0]
     V = arr(prim.attributes.POSITION, np.float32, 3).astype(np.float64)

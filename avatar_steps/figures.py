@@ -20,8 +20,9 @@ def _plt():
     return plt
 
 
-def hull_centroids(occupancy: np.ndarray, grid: Grid, centroids: np.ndarray, skeleton: dict | None, path,
-                   title: str = "") -> None:
+def hull_centroids(
+    occupancy: np.ndarray, grid: Grid, centroids: np.ndarray, skeleton: dict | None, path, title: str = ""
+) -> None:
     """Figure 14: hull voxels as light grey dots, slice centroids in black, the skeleton in red.
 
     Two orthographic panels, front (X, Y) and side (Z, Y).
@@ -52,15 +53,22 @@ def hull_centroids(occupancy: np.ndarray, grid: Grid, centroids: np.ndarray, ske
     plt.close(fig)
 
 
-def slice_ellipses(centroids: np.ndarray, orientation: np.ndarray, alpha: np.ndarray, beta: np.ndarray, path,
-                   every: int = 3, title: str = "") -> None:
+def slice_ellipses(
+    centroids: np.ndarray,
+    orientation: np.ndarray,
+    alpha: np.ndarray,
+    beta: np.ndarray,
+    path,
+    every: int = 3,
+    title: str = "",
+) -> None:
     """Figure 6: stacks of Y slices with each blob's fitting ellipse and centroid (3D view)."""
     plt = _plt()
     fig = plt.figure(figsize=(6, 7))
     ax = fig.add_subplot(projection="3d")
     t = np.linspace(0, 2 * np.pi, 40)
     ys = np.unique(np.round(centroids[:, 1], 6))
-    keep = set(ys[::max(1, every)].tolist())
+    keep = set(ys[:: max(1, every)].tolist())
     for c, phi, a, b in zip(centroids, orientation, alpha, beta):
         if round(c[1], 6) not in keep:
             continue
@@ -86,8 +94,7 @@ def slice_ellipses(centroids: np.ndarray, orientation: np.ndarray, alpha: np.nda
     plt.close(fig)
 
 
-def side_by_side(top: list, bottom: list, labels: list, path, title: str = "",
-                 rows=("subject", "reference")) -> None:
+def side_by_side(top: list, bottom: list, labels: list, path, title: str = "", rows=("subject", "reference")) -> None:
     """Figure 15: one column per view, the subject's image above, the reference's parts below."""
     plt = _plt()
     n = len(top)

@@ -35,35 +35,49 @@ from scipy.spatial.transform import Rotation
 
 from avatar_steps import body as body_mod
 from avatar_steps.cameras import Camera
-from avatar_steps.mapping import outline_moves, sample_image, silhouette_fields
+from avatar_steps.freeform import refine_surface
+from avatar_steps.mapping import sample_image, silhouette_fields
 
 # Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
 # skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
 FIT_BONES = (
-    "spine02", "spine03", "neck01", "neck02",
-    "upperleg01.L", "lowerleg01.L", "foot.L", "upperleg01.R", "lowerleg01.R", "foot.R",
-    "upperarm01.L", "lowerarm01.L", "wrist.L", "upperarm01.R", "lowerarm01.R", "wrist.R",
+    "spine02",
+    "spine03",
+    "neck01",
+    "neck02",
+    "upperleg01.L",
+    "lowerleg01.L",
+    "foot.L",
+    "upperleg01.R",
+    "lowerleg01.R",
+    "foot.R",
+    "upperarm01.L",
+    "lowerarm01.L",
+    "wrist.L",
+    "upperarm01.R",
+    "lowerarm01.R",
+    "wrist.R",
 )
-SAMPLE_SPACING_M = 0.03    # one fitted vertex per 3 cm cell of the body: about 2000 points
-OUTLINE_STRIDE = 2         # every second outline pixel of each mask
-HUBER_PX = 2.0             # the robust loss turns linear beyond this many pixels
-POSE_PRIOR = 4.0           # pixels of residual per radian of limb rotation away from the start
-SHAPE_PRIOR = 2.0          # pixels per unit of phenotype away from the start
-FD_STEP = 1e-3             # finite-difference step (radians, phenotype units)
+SAMPLE_SPACING_M = 0.03  # one fitted vertex per 3 cm cell of the body: about 2000 points
+OUTLINE_STRIDE = 2  # every second outline pixel of each mask
+HUBER_PX = 2.0  # the robust loss turns linear beyond this many pixels
+POSE_PRIOR = 4.0  # pixels of residual per radian of limb rotation away from the start
+SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
+FD_STEP = 1e-3  # finite-difference step (radians, phenotype units)
 
 
 @dataclass
 class FitResult:
     """The fitted body: full-mesh vertices (world), its parameters and how the fit went."""
 
-    vertices: np.ndarray          # (N, 3) the full Anny mesh, world metres
-    joints: dict                  # HAnim joints of the fitted body, world metres
-    shape: np.ndarray             # (6,) phenotype
-    body_pose: np.ndarray         # (64, 3) the model's local rotation vectors
-    similarity: dict              # scale, rotation (3, 3), translation (3,) of the placement
-    cost: list = field(default_factory=list)   # [start, end] robust cost (pixels^2 / 2)
+    vertices: np.ndarray  # (N, 3) the full Anny mesh, world metres
+    joints: dict  # HAnim joints of the fitted body, world metres
+    shape: np.ndarray  # (6,) phenotype
+    body_pose: np.ndarray  # (64, 3) the model's local rotation vectors
+    similarity: dict  # scale, rotation (3, 3), translation (3,) of the placement
+    cost: list = field(default_factory=list)  # [start, end] robust cost (pixels^2 / 2)
     evaluations: int = 0
-    rms_px: float = 0.0           # rms of the data residuals at the end
+    rms_px: float = 0.0  # rms of the data residuals at the end
 
 
 def sample_vertices(vertices: np.ndarray, spacing: float = SAMPLE_SPACING_M) -> np.ndarray:
@@ -99,9 +113,9 @@ def _projection_jacobian(cam: Camera, X: np.ndarray):
     fx, fy = cam.K[0, 0], cam.K[1, 1]
     J = np.zeros((len(X), 2, 3))
     J[:, 0, 0] = fx / z
-    J[:, 0, 2] = -fx * xc[:, 0] / z ** 2
+    J[:, 0, 2] = -fx * xc[:, 0] / z**2
     J[:, 1, 1] = fy / z
-    J[:, 1, 2] = -fy * xc[:, 1] / z ** 2
+    J[:, 1, 2] = -fy * xc[:, 1] / z**2
     uv, _ = cam.project(X)
     return uv, J @ cam.R
 
@@ -138,7 +152,7 @@ class _Problem:
     def _params(self, X: np.ndarray) -> dict:
         B = len(X)
         pose = np.repeat(self.pose0[None], B, axis=0)
-        pose[:, self.pose_rows] = X[:, 6:6 + self.n_pose].reshape(B, -1, 3)
+        pose[:, self.pose_rows] = X[:, 6 : 6 + self.n_pose].reshape(B, -1, 3)
         p = self.m.get_rest_pose(batch_dims=(B,))
         p["shape"] = X[:, :6]
         p["body_pose"] = pose
@@ -209,8 +223,9 @@ class _Problem:
         return r, Jr
 
 
-def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12,
-             fields=None) -> FitResult:
+def fit_body(
+    cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12, fields=None
+) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 
     Parameters
@@ -239,8 +254,9 @@ def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0
 
     x0 = prob.x0()
     x0[:6] = np.clip(x0[:6], 0.0, 1.0)
-    x, evaluations, costs = levenberg_marquardt(evaluate, x0, lower=_bounds(len(x0))[0], upper=_bounds(len(x0))[1],
-                                                max_iterations=max_iterations)
+    x, evaluations, costs = levenberg_marquardt(
+        evaluate, x0, lower=_bounds(len(x0))[0], upper=_bounds(len(x0))[1], max_iterations=max_iterations
+    )
     r = evaluate(x, False)[0]
     n_data = len(r) - (6 + prob.n_pose)
     # The fitted full mesh and its joints, placed as the sampled vertices were.
@@ -253,10 +269,21 @@ def fit_body(cameras, masks, shape0, body_pose0, scale0, rotation0, translation0
     Tw[:, :3, 3] = heads
     joints = body_mod.hanim_joints(Tw, verts)
     s, R, tau = prob.similarity(g)
-    sim = {"scale": float(s * scale0), "rotation": R @ np.asarray(rotation0, float),
-           "translation": s * (np.asarray(translation0, float) - prob.centre) @ R.T + prob.centre + tau}
-    return FitResult(verts, joints, x[:6].copy(), pp["body_pose"][0].copy(), sim, [costs[0], costs[-1]],
-                     evaluations, float(np.sqrt(np.mean(r[:n_data] ** 2))))
+    sim = {
+        "scale": float(s * scale0),
+        "rotation": R @ np.asarray(rotation0, float),
+        "translation": s * (np.asarray(translation0, float) - prob.centre) @ R.T + prob.centre + tau,
+    }
+    return FitResult(
+        verts,
+        joints,
+        x[:6].copy(),
+        pp["body_pose"][0].copy(),
+        sim,
+        [costs[0], costs[-1]],
+        evaluations,
+        float(np.sqrt(np.mean(r[:n_data] ** 2))),
+    )
 
 
 def _bounds(n: int):
@@ -265,8 +292,9 @@ def _bounds(n: int):
     return lo, hi
 
 
-def levenberg_marquardt(evaluate, x0, lower, upper, max_iterations: int = 12, huber: float = HUBER_PX,
-                        tol: float = 1e-4):
+def levenberg_marquardt(
+    evaluate, x0, lower, upper, max_iterations: int = 12, huber: float = HUBER_PX, tol: float = 1e-4
+):
     """Robust (Huber, iteratively reweighted) Levenberg-Marquardt within bounds.
 
     ``evaluate(x, want_jac) -> (r, J or None)``. Each iteration solves the damped,
@@ -314,94 +342,6 @@ def _huber(r: np.ndarray, k: float = HUBER_PX) -> np.ndarray:
     return k * k * np.where(a <= 1, a * a, 2 * a - 1)
 
 
-def mesh_laplacian(faces: np.ndarray, n: int):
-    """The mesh's uniform (graph) Laplacian ``I - D^-1 A`` as a sparse (n, n) matrix."""
-    import scipy.sparse as sp
-
-    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2], faces[:, 1], faces[:, 2], faces[:, 0]])
-    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0], faces[:, 0], faces[:, 1], faces[:, 2]])
-    A = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    A.data[:] = 1.0  # duplicates (edges of two triangles) count once
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    return sp.identity(n, format="csr") - sp.diags(1.0 / np.maximum(deg, 1)) @ A
-
-
-def hull_distance(occupancy: np.ndarray, origin, voxel_size: float, max_cells: int = 160):
-    """Distance (metres) outside a hull, per voxel, and its gradient: for keeping points inside.
-
-    Hulls finer than ``max_cells`` along a side are first pooled (a coarse voxel is inside when
-    any of its voxels is), which only widens the hull, so that a 512^3 hull costs what a
-    128^3 one does in time and memory.
-    """
-    from scipy.ndimage import distance_transform_edt
-
-    occ = np.asarray(occupancy, bool)
-    f = int(np.ceil(max(occ.shape) / max_cells))
-    if f > 1:
-        pad = [(0, (-n) % f) for n in occ.shape]
-        o = np.pad(occ, pad)
-        occ = o.reshape(o.shape[0] // f, f, o.shape[1] // f, f, o.shape[2] // f, f).any(axis=(1, 3, 5))
-        voxel_size = voxel_size * f
-    d = (distance_transform_edt(~occ) * voxel_size).astype(np.float32)
-    return d, np.stack(np.gradient(d, voxel_size), axis=-1), np.asarray(origin, float), float(voxel_size)
-
-
-def trilinear(field: np.ndarray, X: np.ndarray, origin, voxel_size) -> np.ndarray:
-    """A voxel field (nx, ny, nz[, C]) interpolated trilinearly at the world points X (n, 3).
-
-    ``origin``: the outer corner of voxel (0, 0, 0); ``voxel_size``: the cell side. Returns
-    (n,) or (n, C); points outside the grid take the nearest border value."""
-    from scipy.ndimage import map_coordinates
-
-    c = ((X - origin) / voxel_size - 0.5).T  # voxel centres at integer coordinates
-    if field.ndim == 3:
-        return map_coordinates(field, c, order=1, mode="nearest")
-    return np.stack([map_coordinates(field[..., k], c, order=1, mode="nearest") for k in range(field.shape[-1])], 1)
-
-
-def refine_surface(vertices, faces, cameras, masks, hull=None, iterations: int = 3, laplacian: float = 30.0,
-                   deadband_px: float = 0.0, band_px: float = 1.5, max_step_px: float = 2.0, fields=None) -> np.ndarray:
-    """Free-form refinement of the fitted surface: vertex offsets onto the silhouettes.
-
-    Each iteration moves the rendered outline's vertices onto the silhouettes where they
-    disagree by more than ``deadband_px`` (:func:`avatar_steps.mapping.outline_moves`), then
-    solves for offsets D of all vertices minimising ``sum_i w_i |D_i - d_i|^2 + laplacian *
-    |L D|^2`` (L the mesh Laplacian, so the offsets are smooth and the fitted detail is kept),
-    and pulls any vertex more than one voxel outside the visual hull back onto it.
-
-    ``hull``: (occupancy, origin, voxel_size) or None; ``fields``: the masks'
-    :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
-    """
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import splu
-
-    V = np.asarray(vertices, float).copy()
-    n = len(V)
-    L = mesh_laplacian(faces, n)
-    LtL = (L.T @ L).tocsc()
-    fields = silhouette_fields(masks) if fields is None else fields
-    hd = hull_distance(*hull) if hull is not None else None
-    for _ in range(iterations):
-        A3, b3 = outline_moves(V, faces, cameras, fields, band_px, max_step_px, deadband_px)
-        moved = np.trace(A3, axis1=1, axis2=2) > 0
-        if not moved.any():
-            break
-        d = np.zeros((n, 3))
-        d[moved] = np.linalg.solve(A3[moved] + 1e-3 * np.eye(3)[None], b3[moved][..., None])[..., 0]
-        # A small pull to zero keeps shells the outline never reaches (eyes, teeth) in place.
-        lu = splu((sp.diags(moved.astype(float) + 1e-4) + laplacian * LtL).tocsc())
-        V += lu.solve(d * moved[:, None])
-        if hd is not None:
-            dist, grad, origin, vs = hd
-            out = trilinear(dist, V, origin, vs)
-            far = out > vs
-            if far.any():
-                g = trilinear(grad, V[far], origin, vs)
-                g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)
-                V[far] -= (out[far] - vs)[:, None] * g
-    return V
-
-
 def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iterations: int = 12, freeform: int = 3):
     """The fit method end to end: the body fitted to the silhouettes, then its free-form refinement.
 
@@ -421,8 +361,17 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
     """
     t = time.perf_counter()
     fields = silhouette_fields(masks)  # one distance transform per mask, for the fit and the refinement
-    res = fit_body(cameras, masks, start["shape"], start["body_pose"], start["scale"], start["rotation"],
-                   start["translation"], max_iterations=iterations, fields=fields)
+    res = fit_body(
+        cameras,
+        masks,
+        start["shape"],
+        start["body_pose"],
+        start["scale"],
+        start["rotation"],
+        start["translation"],
+        max_iterations=iterations,
+        fields=fields,
+    )
     t_fit = time.perf_counter() - t
     if reference is not None and reference.map_faces is not None:
         V, F = reference.follow(res.vertices), reference.faces

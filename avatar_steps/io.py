@@ -129,8 +129,11 @@ def validate(data, schema_name: str, file) -> None:
         field = _field_name(e.absolute_path) or "(top level)"
         if e.validator == "additionalProperties":
             extra = sorted(set(e.instance) - set(e.schema.get("properties", {})))
-            raise InputError(file, ".".join([field] + extra[:1]) if field != "(top level)" else extra[0],
-                             f"unknown field (allowed: {', '.join(sorted(e.schema.get('properties', {})))})")
+            raise InputError(
+                file,
+                ".".join([field] + extra[:1]) if field != "(top level)" else extra[0],
+                f"unknown field (allowed: {', '.join(sorted(e.schema.get('properties', {})))})",
+            )
         if e.validator == "required":
             missing = [r for r in e.validator_value if r not in e.instance]
             name = missing[0] if missing else "?"
@@ -196,8 +199,13 @@ def read_cameras(path) -> list[Camera]:
         require(abs(np.linalg.det(R) - 1) < 1e-4, path, f"{f}.R", "a proper rotation (det +1)")
         require(v["id"] not in seen, path, f"{f}.id", f"unique view ids ('{v['id']}' repeats)")
         px = int(v["width"]) * int(v["height"])
-        require(px <= MAX_PIXELS, path, f"{f}.width", f"an image of at most {MAX_PIXELS // 10**6} megapixels (a "
-                f"{v['width']}x{v['height']} view needs {px * 16 / 2**30:.1f} GiB while the stages work on it)")
+        require(
+            px <= MAX_PIXELS,
+            path,
+            f"{f}.width",
+            f"an image of at most {MAX_PIXELS // 10**6} megapixels (a "
+            f"{v['width']}x{v['height']} view needs {px * 16 / 2**30:.1f} GiB while the stages work on it)",
+        )
         seen.add(v["id"])
         dist = v.get("dist")
         if dist is not None:
@@ -238,8 +246,12 @@ def read_image(path, expect_size=None, field="image") -> np.ndarray:
     img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)
     if expect_size is not None:
         w, h = expect_size
-        require(img.shape[:2] == (h, w), path, field,
-                f"size {w}x{h} as in cameras.json (found {img.shape[1]}x{img.shape[0]})")
+        require(
+            img.shape[:2] == (h, w),
+            path,
+            field,
+            f"size {w}x{h} as in cameras.json (found {img.shape[1]}x{img.shape[0]})",
+        )
     return img
 
 
@@ -277,8 +289,13 @@ def write_npz(path, **arrays) -> None:
 
 
 def write_hull(path, occupancy: np.ndarray, origin, voxel_size: float, **extra) -> None:
-    write_npz(path, occupancy=occupancy.astype(np.uint8), origin=np.asarray(origin, float),
-              voxel_size=np.float64(voxel_size), **extra)
+    write_npz(
+        path,
+        occupancy=occupancy.astype(np.uint8),
+        origin=np.asarray(origin, float),
+        voxel_size=np.float64(voxel_size),
+        **extra,
+    )
 
 
 def read_hull(path):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from avatar_steps.errors import SkeletonError
 from avatar_steps.hull import Grid
 from avatar_steps.slicing import Slices
 
@@ -216,7 +217,7 @@ def arm_candidates(occ, grid, sl, leg_blobs, chain, chest, y_arm, neck_i):
     v = -X * np.sin(phi) + Z * np.cos(phi)
     inside = (u / a) ** 2 + (v / b) ** 2 <= 1.0
     j_neck = sl.index[chain[neck_i]]
-    keep[:, j_arm:j_neck + 1, :] &= ~inside[:, None, :]
+    keep[:, j_arm : j_neck + 1, :] &= ~inside[:, None, :]
     return keep
 
 
@@ -234,7 +235,7 @@ def arm_components(mask, grid, min_volume, centre, left):
         return []
     counts = np.bincount(lab.ravel())[1:]
     order = np.argsort(-counts)
-    vs3 = grid.voxel_size ** 3
+    vs3 = grid.voxel_size**3
     parts = []
     for k in order[:3]:
         if counts[k] * vs3 < min_volume:
@@ -279,3 +280,68 @@ def limb_curve(points: np.ndarray, grid: Grid, root: np.ndarray) -> np.ndarray:
     tip = points[np.argmax(points @ dd)]
     tip_on_axis = cen[0] + dd * max(0.0, np.dot(tip - cen[0], dd))
     return np.vstack([tip_on_axis, cen])
+
+
+class UnionFind:
+    def __init__(self, n):
+        self.p = list(range(n))
+
+    def find(self, a):
+        while self.p[a] != a:
+            self.p[a] = self.p[self.p[a]]
+            a = self.p[a]
+        return a
+
+    def union(self, a, b):
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.p[rb] = ra
+        return ra
+
+
+def find_legs(sl: Slices, big, j_floor: int, y_floor: float, H: float, vs: float):
+    """The crotch blob and the blobs of the two legs: parts standing on the floor, joined going up."""
+    n = len(sl)
+    uf = UnionFind(n)
+    floor_slices = int(np.ceil(0.10 / vs)) + 1
+    is_floor = np.array([big[b] and sl.index[b] <= j_floor + floor_slices for b in range(n)])
+    floor_of = {}  # root -> stands on the floor
+    for b in np.argsort(sl.index, kind="stable").tolist():
+        if not big[b]:
+            continue
+        roots = {uf.find(d) for d in sl.down[b] if big[d]}
+        standing = [r for r in roots if floor_of.get(r, False)]
+        if len(standing) >= 2 and sl.centroid[b, 1] - y_floor > 0.25 * H:
+            j = sl.index[b]
+            legs = [[k for k in range(n) if big[k] and sl.index[k] < j and uf.find(k) == r] for r in standing[:2]]
+            for lb in legs:
+                ylo, yhi = sl.centroid[lb, 1].min(), sl.centroid[lb, 1].max()
+                if len(lb) < 4 or yhi - ylo < 0.2 * H:
+                    raise SkeletonError("legs", "two legs reaching from the floor to the crotch")
+            return b, legs
+        f = is_floor[b] or any(floor_of.get(r, False) for r in roots)
+        for r in roots:
+            uf.union(b, r)
+        floor_of[uf.find(b)] = f
+    raise SkeletonError(
+        "legs", "two legs standing on the floor that join at a crotch (the hull does not split into two legs)"
+    )
+
+
+def boundaries(sl, joints, crotch_blob, chain, neck_i, y_arm, F) -> dict:
+    """Body-part boundaries to divide the images later: planes with a point and a normal."""
+    out = {}
+    c = sl.centroid[crotch_blob]
+    out["crotch"] = {"point": c, "normal": UP, "blob": int(crotch_blob)}
+    nb = chain[neck_i]
+    out["neck"] = {"point": sl.centroid[nb], "normal": UP, "blob": int(nb)}
+    for side in ("l", "r"):
+        sh = joints[f"{side}_shoulder"]
+        out[f"{side}_armpit"] = {"point": np.array([sh[0], y_arm, sh[2]]), "normal": UP}
+        for joint, a, b in (("elbow", "shoulder", "wrist"), ("knee", "hip", "ankle"), ("wrist", "elbow", "hand_tip")):
+            pa, pb = joints.get(f"{side}_{a}"), joints.get(f"{side}_{b}")
+            if pa is None or pb is None:
+                continue
+            n = pb - pa
+            out[f"{side}_{joint}"] = {"point": joints[f"{side}_{joint}"], "normal": n / np.linalg.norm(n)}
+    return out

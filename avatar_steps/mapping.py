@@ -46,7 +46,7 @@ def part_extent(mask: np.ndarray) -> PartExtent | None:
     if len(rows) == 0:
         return None
     v0, v1 = int(rows[0]), int(rows[-1])
-    sub = mask[v0:v1 + 1]
+    sub = mask[v0 : v1 + 1]
     has = sub.any(axis=1)
     w = sub.shape[1]
     u0 = np.where(has, np.argmax(sub, axis=1), np.nan).astype(float)
@@ -143,12 +143,23 @@ def harmonic_fill(faces: np.ndarray, n: int, known: np.ndarray, values: np.ndarr
 @dataclass
 class Reshaped:
     vertices: np.ndarray
-    seen: np.ndarray        # (N,) views that saw each vertex
-    per_view: list          # per view: (vertex indices, mapped world points)
+    seen: np.ndarray  # (N,) views that saw each vertex
+    per_view: list  # per view: (vertex indices, mapped world points)
 
 
-def reshape_paper(vertices, faces, cameras, ref_parts_maps, ref_depths, subject_maps, n_parts: int,
-                  smooth_iterations: int = 10, rigid_parts=(), parts=None, merge: str = "mean") -> Reshaped:
+def reshape_paper(
+    vertices,
+    faces,
+    cameras,
+    ref_parts_maps,
+    ref_depths,
+    subject_maps,
+    n_parts: int,
+    smooth_iterations: int = 10,
+    rigid_parts=(),
+    parts=None,
+    merge: str = "mean",
+) -> Reshaped:
     """The paper's method: map, unproject at the same depth, average over views.
 
     Parameters
@@ -228,7 +239,7 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
 
     m = mask.astype(np.uint8)
     d_out = cv2.distanceTransform(1 - m, cv2.DIST_L2, 5)  # outside pixels: to the nearest inside centre
-    d_in = cv2.distanceTransform(m, cv2.DIST_L2, 5)       # inside pixels: to the nearest outside centre
+    d_in = cv2.distanceTransform(m, cv2.DIST_L2, 5)  # inside pixels: to the nearest outside centre
     return np.where(mask, -(d_in - 0.5), d_out - 0.5).astype(np.float32)
 
 
@@ -236,8 +247,13 @@ def sample_image(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """An image's values at pixel positions uv (n, 2), bilinear, the border replicated outside."""
     import cv2
 
-    return cv2.remap(img, uv[:, 0].astype(np.float32).reshape(-1, 1), uv[:, 1].astype(np.float32).reshape(-1, 1),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+    return cv2.remap(
+        img,
+        uv[:, 0].astype(np.float32).reshape(-1, 1),
+        uv[:, 1].astype(np.float32).reshape(-1, 1),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    ).ravel()
 
 
 def silhouette_fields(masks) -> list:
@@ -300,8 +316,18 @@ def outline_moves(V, faces, cameras, fields, band_px: float = 2.0, max_step_px: 
     return normal_eq, rhs
 
 
-def refine_silhouettes(vertices, faces, cameras, masks, iterations: int = 4, band_px: float = 2.0,
-                       max_step_px: float = 3.0, smooth_iterations: int = 4, rigid_parts=(), parts=None):
+def refine_silhouettes(
+    vertices,
+    faces,
+    cameras,
+    masks,
+    iterations: int = 4,
+    band_px: float = 2.0,
+    max_step_px: float = 3.0,
+    smooth_iterations: int = 4,
+    rigid_parts=(),
+    parts=None,
+):
     """Snap the avatar's outline onto the silhouettes, view by view (beyond the paper).
 
     In each view, the vertices on the rendered avatar's outline (within ``band_px`` of it)

@@ -40,7 +40,7 @@ class BlobMoments:
 def raw_moment(g: np.ndarray, p: int, q: int) -> float:
     """``m_pq`` of an image g (rows = y, columns = x), equation 1."""
     y, x = np.indices(g.shape, dtype=np.float64)
-    return float(np.sum(x ** p * y ** q * g))
+    return float(np.sum(x**p * y**q * g))
 
 
 def central_moment(g: np.ndarray, p: int, q: int) -> float:
@@ -58,7 +58,7 @@ def ellipse(m00, mu20, mu11, mu02):
     """
     m00, mu20, mu11, mu02 = (np.asarray(a, np.float64) for a in (m00, mu20, mu11, mu02))
     phi = 0.5 * np.arctan2(2 * mu11, mu20 - mu02)
-    root = np.sqrt((mu20 - mu02) ** 2 + 4 * mu11 ** 2)
+    root = np.sqrt((mu20 - mu02) ** 2 + 4 * mu11**2)
     with np.errstate(divide="ignore", invalid="ignore"):
         alpha = np.sqrt(np.maximum(2 * (mu20 + mu02 + root) / m00, 0))
         beta = np.sqrt(np.maximum(2 * (mu20 + mu02 - root) / m00, 0))
@@ -110,8 +110,18 @@ def moments_of_points(labels: np.ndarray, x: np.ndarray, y: np.ndarray, n: int, 
     mu11 = np.bincount(lab, g * dx * dy, n + 1)[1:]
     mu02 = np.bincount(lab, g * dy * dy, n + 1)[1:]
     phi, a, b, e = ellipse(m00, mu20, mu11, mu02)
-    return {"area": m00, "cx": cx, "cy": cy, "mu20": mu20, "mu11": mu11, "mu02": mu02,
-            "phi": phi, "alpha": a, "beta": b, "eccentricity": e}
+    return {
+        "area": m00,
+        "cx": cx,
+        "cy": cy,
+        "mu20": mu20,
+        "mu11": mu11,
+        "mu02": mu02,
+        "phi": phi,
+        "alpha": a,
+        "beta": b,
+        "eccentricity": e,
+    }
 
 
 def label_moments(labels: np.ndarray, n: int | None = None) -> dict:
@@ -136,5 +146,14 @@ def cv2_moments(mask: np.ndarray) -> BlobMoments:
     if m["m00"] <= 0:
         raise ValueError("empty blob: m00 = 0")
     phi, a, b, e = ellipse(m["m00"], m["mu20"], m["mu11"], m["mu02"])
-    return BlobMoments(m["m00"], (m["m10"] / m["m00"], m["m01"] / m["m00"]), m["mu20"], m["mu11"], m["mu02"],
-                       float(phi), float(a), float(b), float(e))
+    return BlobMoments(
+        m["m00"],
+        (m["m10"] / m["m00"], m["m01"] / m["m00"]),
+        m["mu20"],
+        m["mu11"],
+        m["mu02"],
+        float(phi),
+        float(a),
+        float(b),
+        float(e),
+    )

@@ -66,14 +66,21 @@ class Options:
 
 def check_resolution(n: int) -> None:
     if not 8 <= n <= MAX_RESOLUTION:
-        raise InputError("(command line)", "--resolution", f"an integer from 8 to {MAX_RESOLUTION} (got {n}; its "
-                         f"hull alone would need about {max(n, 1) ** 3 * 2 / 2 ** 30:.1f} GiB)")
+        raise InputError(
+            "(command line)",
+            "--resolution",
+            f"an integer from 8 to {MAX_RESOLUTION} (got {n}; its "
+            f"hull alone would need about {max(n, 1) ** 3 * 2 / 2**30:.1f} GiB)",
+        )
 
 
 def check_reference(shape, faces) -> None:
     if shape is not None and (len(shape) != 6 or not all(0 <= x <= 1 for x in shape)):
-        raise InputError("(command line)", "--shape", "six comma-separated values in 0..1 "
-                         "(gender, age, muscle, weight, height, proportions)")
+        raise InputError(
+            "(command line)",
+            "--shape",
+            "six comma-separated values in 0..1 (gender, age, muscle, weight, height, proportions)",
+        )
     if faces is not None and faces < MIN_REFERENCE_FACES:
         raise InputError("(command line)", "--faces", f"at least {MIN_REFERENCE_FACES} triangles (got {faces})")
 
@@ -82,8 +89,14 @@ def check_reference(shape, faces) -> None:
 def carve(cams, masks, options: Options):
     """The visual hull (``hull.Hull``) of the silhouettes; a bad set becomes an InputError."""
     try:
-        return hull.visual_hull(cams, masks, options.resolution, backend=options.backend,
-                                conservative=options.conservative, margin_px=options.margin)
+        return hull.visual_hull(
+            cams,
+            masks,
+            options.resolution,
+            backend=options.backend,
+            conservative=options.conservative,
+            margin_px=options.margin,
+        )
     except ValueError as e:
         raise InputError("(silhouettes and cameras)", "visual_hull", str(e)) from None
 
@@ -92,10 +105,10 @@ def carve(cams, masks, options: Options):
 class Pose:
     """The pose stage's result: tracked slices, re-sliced discontinuities and the skeleton."""
 
-    slices: object               # slicing.Slices
-    extra: list                  # re-sliced discontinuities
-    skeleton: object             # skeleton.Skeleton, or the skeleton.SkeletonError that refused it
-    phantoms: list               # litres of the parts apart from the main body (dropped)
+    slices: object  # slicing.Slices
+    extra: list  # re-sliced discontinuities
+    skeleton: object  # skeleton.Skeleton, or the skeleton.SkeletonError that refused it
+    phantoms: list  # litres of the parts apart from the main body (dropped)
     timings: dict
     occupancy: np.ndarray | None = None  # the main body's hull (X, Y, Z) bool
 
@@ -131,9 +144,16 @@ def skeleton_or_fail(sk, where):
 
 def aligned_info(ref, al) -> dict:
     """aligned.json's content: the posed joints and the state a fit or an export starts from."""
-    return {"joints": al.joints, "parts": list(body.PARTS), "shape": ref.shape, "faces": int(len(al.faces)),
-            "scale": al.scale, "rotation": al.rotation, "translation": al.translation,
-            "body_pose": al.params["body_pose"][0]}
+    return {
+        "joints": al.joints,
+        "parts": list(body.PARTS),
+        "shape": ref.shape,
+        "faces": int(len(al.faces)),
+        "scale": al.scale,
+        "rotation": al.rotation,
+        "translation": al.translation,
+        "body_pose": al.params["body_pose"][0],
+    }
 
 
 def align_stage(joints: dict, height, shape=None, faces=None):
@@ -158,27 +178,42 @@ def rigid_parts(smooth: int) -> list:
 class Paper:
     """The paper's mapping (section 3.3): its candidate avatars and the one kept."""
 
-    candidates: dict             # "paper" (the mapping), "refined" (its outline snapped): vertices
-    seen: np.ndarray             # (N,) views that saw each vertex
-    scores: dict                 # mean silhouette IoU per candidate (when scored)
-    best: str                    # the candidate kept
+    candidates: dict  # "paper" (the mapping), "refined" (its outline snapped): vertices
+    seen: np.ndarray  # (N,) views that saw each vertex
+    scores: dict  # mean silhouette IoU per candidate (when scored)
+    best: str  # the candidate kept
     timings: dict
 
 
-def paper_stage(V, F, parts, cams, masks, ref_parts, ref_depths, subject_maps, merge="mean", smooth=10,
-                refine=0, score=True, where="(aligned reference)") -> Paper:
+def paper_stage(
+    V,
+    F,
+    parts,
+    cams,
+    masks,
+    ref_parts,
+    ref_depths,
+    subject_maps,
+    merge="mean",
+    smooth=10,
+    refine=0,
+    score=True,
+    where="(aligned reference)",
+) -> Paper:
     """The paper's 2D body-part mapping of the aligned reference, refined by ``refine``
     iterations when asked, and the candidate whose silhouettes match the masks better."""
     rigid = rigid_parts(smooth)
     t = time.perf_counter()
-    res = mapping.reshape_paper(V, F, cams, ref_parts, ref_depths, subject_maps, len(body.PARTS), smooth, rigid,
-                                parts, merge=merge)
+    res = mapping.reshape_paper(
+        V, F, cams, ref_parts, ref_depths, subject_maps, len(body.PARTS), smooth, rigid, parts, merge=merge
+    )
     t_paper = time.perf_counter() - t
     candidates = {"paper": res.vertices}
     t = time.perf_counter()
     if refine > 0:
-        candidates["refined"] = mapping.refine_silhouettes(res.vertices, F, cams, masks, refine,
-                                                           rigid_parts=rigid, parts=parts)
+        candidates["refined"] = mapping.refine_silhouettes(
+            res.vertices, F, cams, masks, refine, rigid_parts=rigid, parts=parts
+        )
     t_refine = time.perf_counter() - t
     for name, X in candidates.items():
         if not np.all(np.isfinite(X)):
@@ -192,9 +227,10 @@ def paper_stage(V, F, parts, cams, masks, ref_parts, ref_depths, subject_maps, m
 def choose_avatar(candidates: dict, F, cams, masks):
     """(mean silhouette IoU per candidate, the name of the best): the one choice between the
     paper's mapping and its refinement, made alike by the workflow and ``reconstruct``."""
-    scores = {name: float(np.mean([reference.silhouette_iou(a, m)
-                                   for a, m in zip(reference.silhouettes(X, F, cams), masks)]))
-              for name, X in candidates.items()}
+    scores = {
+        name: float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(reference.silhouettes(X, F, cams), masks)]))
+        for name, X in candidates.items()
+    }
     return scores, max(scores, key=scores.get)
 
 
@@ -214,8 +250,16 @@ def skinned_avatar(V, F, C, joints: dict, ref=None):
         return None
     parents = hanim_parents()
     names = JOINT_ORDER
-    return SkinnedAvatar(V, F, C, names, np.array([joints[n] for n in names]),
-                         [names.index(parents[n]) if parents[n] else -1 for n in names], jn, w)
+    return SkinnedAvatar(
+        V,
+        F,
+        C,
+        names,
+        np.array([joints[n] for n in names]),
+        [names.index(parents[n]) if parents[n] else -1 for n in names],
+        jn,
+        w,
+    )
 
 
 # ---------------------------------------------------------------- one run in one process
@@ -225,19 +269,19 @@ class Reconstruction:
 
     cameras: list
     masks: list
-    hull: object                 # hull.Hull
-    hull_mesh: tuple             # (vertices, faces)
+    hull: object  # hull.Hull
+    hull_mesh: tuple  # (vertices, faces)
     pose: Pose
-    aligned: object = None       # reference.Aligned
+    aligned: object = None  # reference.Aligned
     aligned_info: dict | None = None  # aligned.json's content
-    reference: object = None     # the decimated reference, or None
-    paper: Paper | None = None   # the paper's mapping and its candidates
-    fit: object = None           # fit.FitResult
+    reference: object = None  # the decimated reference, or None
+    paper: Paper | None = None  # the paper's mapping and its candidates
+    fit: object = None  # fit.FitResult
     fit_vertices: np.ndarray | None = None
     vertices: np.ndarray | None = None  # the avatar's shape
     colors: np.ndarray | None = None
-    joints: dict | None = None          # the avatar's skeleton (of the fit, or the aligned reference)
-    glb: object = None           # export.SkinnedAvatar
+    joints: dict | None = None  # the avatar's skeleton (of the fit, or the aligned reference)
+    glb: object = None  # export.SkinnedAvatar
     timings: dict = field(default_factory=dict)
 
     @property
@@ -288,18 +332,38 @@ def run_pipeline(ds: Dataset, options: Options = Options(), avatar: bool = True)
         ref_views = reference.render_views(al.vertices, F, parts, cams, nearest=False)
         timings["render_reference"] = time.perf_counter() - t
         t = time.perf_counter()
-        sub = divide.subject_part_maps(cams, masks, hmesh[0], hmesh[1],
-                                       divide.label_points(hmesh[0], al.vertices, parts))
+        sub = divide.subject_part_maps(
+            cams, masks, hmesh[0], hmesh[1], divide.label_points(hmesh[0], al.vertices, parts)
+        )
         timings["divide_parts"] = time.perf_counter() - t
         t = time.perf_counter()
-        rec.paper = paper_stage(al.vertices, F, parts, cams, masks, [v.part for v in ref_views],
-                                [v.depth for v in ref_views], sub, o.merge, o.smooth, o.refine, score=False)
+        rec.paper = paper_stage(
+            al.vertices,
+            F,
+            parts,
+            cams,
+            masks,
+            [v.part for v in ref_views],
+            [v.depth for v in ref_views],
+            sub,
+            o.merge,
+            o.smooth,
+            o.refine,
+            score=False,
+        )
         timings["displace"] = time.perf_counter() - t
         rec.vertices, rec.joints = rec.paper.candidates[rec.paper.best], al.joints
     if o.method == "fit":
         t = time.perf_counter()
-        res, V, _, _, _ = fit_stage(cams, masks, rec.aligned_info, (h.occupancy, h.grid.origin, h.grid.voxel_size),
-                                    rec.reference, o.iterations, o.freeform)
+        res, V, _, _, _ = fit_stage(
+            cams,
+            masks,
+            rec.aligned_info,
+            (h.occupancy, h.grid.origin, h.grid.voxel_size),
+            rec.reference,
+            o.iterations,
+            o.freeform,
+        )
         timings["fit_body"] = time.perf_counter() - t
         rec.fit, rec.fit_vertices, rec.vertices, rec.joints = res, V, V, res.joints
     t = time.perf_counter()

@@ -75,7 +75,7 @@ class Aligned:
     faces: np.ndarray
     parts: np.ndarray
     joints: dict
-    params: dict          # body-model pose (shape, body_pose, ...)
+    params: dict  # body-model pose (shape, body_pose, ...)
     scale: float
     rotation: np.ndarray  # (3, 3) body frame -> world
     translation: np.ndarray
@@ -90,8 +90,14 @@ def make_reference(shape=None, faces: int | None = None) -> Reference:
     """
     shape = tuple([0.5] * 6 if shape is None else [float(x) for x in shape])
     r = _make_reference(shape, faces)
-    return Reference(list(r.shape), r.vertices.copy(), r.faces.copy(), r.parts.copy(),
-                     None if r.map_faces is None else r.map_faces.copy(), None if r.map_bary is None else r.map_bary.copy())
+    return Reference(
+        list(r.shape),
+        r.vertices.copy(),
+        r.faces.copy(),
+        r.parts.copy(),
+        None if r.map_faces is None else r.map_faces.copy(),
+        None if r.map_bary is None else r.map_bary.copy(),
+    )
 
 
 @lru_cache(maxsize=4)
@@ -188,9 +194,18 @@ def align(ref: Reference, joints: dict, height: float | None = None) -> Aligned:
     else:
         # Without a height: the ratio of the summed lengths of the legs' and the spine's
         # segments, which does not change with the pose.
-        chain = [("l_hip", "l_knee"), ("l_knee", "l_ankle"), ("r_hip", "r_knee"), ("r_knee", "r_ankle"),
-                 ("HumanoidRoot", "vc7"), ("vc7", "skullbase"), ("skullbase", "head_top")]
-        scale = sum(np.linalg.norm(J[b] - J[a]) for a, b in chain) / sum(np.linalg.norm(rj[b] - rj[a]) for a, b in chain)
+        chain = [
+            ("l_hip", "l_knee"),
+            ("l_knee", "l_ankle"),
+            ("r_hip", "r_knee"),
+            ("r_knee", "r_ankle"),
+            ("HumanoidRoot", "vc7"),
+            ("vc7", "skullbase"),
+            ("skullbase", "head_top"),
+        ]
+        scale = sum(np.linalg.norm(J[b] - J[a]) for a, b in chain) / sum(
+            np.linalg.norm(rj[b] - rj[a]) for a, b in chain
+        )
     # The pelvis: hips' line and lower spine of the subject against the reference's own.
     Rs = _frame(J["l_hip"] - J["r_hip"], J["vl1"] - J["HumanoidRoot"])
     Rr = _frame(rj["l_hip"] - rj["r_hip"], rj["vl1"] - rj["HumanoidRoot"])
@@ -203,8 +218,10 @@ def align(ref: Reference, joints: dict, height: float | None = None) -> Aligned:
             if np.linalg.norm(d) > 1e-6:
                 directions[bone] = (child, d)
     if "spine03" in directions and "l_shoulder" in J and "r_shoulder" in J:
-        directions["spine03"] = (*directions["spine03"],
-                                 ("upperarm01.L", "upperarm01.R", Rg.T @ (J["l_shoulder"] - J["r_shoulder"])))
+        directions["spine03"] = (
+            *directions["spine03"],
+            ("upperarm01.L", "upperarm01.R", Rg.T @ (J["l_shoulder"] - J["r_shoulder"])),
+        )
     posed = body_mod.pose_body(ref.shape, directions=directions)
     pj = body_mod.hanim_joints(posed.transforms, posed.vertices)
     root = pj["HumanoidRoot"]
@@ -223,10 +240,26 @@ def silhouette_iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.logical_and(a, b).sum() / u) if u else 0.0
 
 
-PART_COLORS = np.array([
-    [230, 190, 150], [200, 150, 120], [70, 110, 180], [220, 80, 60], [60, 170, 90], [240, 150, 60],
-    [80, 190, 190], [200, 200, 80], [150, 90, 200], [120, 60, 40], [40, 90, 60], [180, 120, 80],
-    [90, 140, 60], [60, 60, 60], [110, 110, 110]], np.uint8)
+PART_COLORS = np.array(
+    [
+        [230, 190, 150],
+        [200, 150, 120],
+        [70, 110, 180],
+        [220, 80, 60],
+        [60, 170, 90],
+        [240, 150, 60],
+        [80, 190, 190],
+        [200, 200, 80],
+        [150, 90, 200],
+        [120, 60, 40],
+        [40, 90, 60],
+        [180, 120, 80],
+        [90, 140, 60],
+        [60, 60, 60],
+        [110, 110, 110],
+    ],
+    np.uint8,
+)
 
 
 @dataclass
@@ -250,8 +283,11 @@ def render_views(vertices, faces, parts, cameras, nearest: bool = True) -> list:
     out = []
     for cam in cameras:
         g = r.render(cam, shade=False, need=("label", "depth", "face"))
-        out.append(ReferenceView(g.mask, g.label, g.depth, g.face,
-                                 nearest_vertex(g, cam, vertices, faces) if nearest else None))
+        out.append(
+            ReferenceView(
+                g.mask, g.label, g.depth, g.face, nearest_vertex(g, cam, vertices, faces) if nearest else None
+            )
+        )
     r.release()
     return out
 

@@ -84,14 +84,19 @@ def read_cameras(run: Path) -> list:
 
 
 # ---------------------------------------------------------------- hull
-def write_hull_outputs(out: Path, cams, masks, h, timings: dict, backend: str, conservative: bool,
-                       mesh=None) -> None:
+def write_hull_outputs(out: Path, cams, masks, h, timings: dict, backend: str, conservative: bool, mesh=None) -> None:
     """The visual hull stage's outputs: masks/, cameras.json, hull.npz, hull_mesh.ply, timings.json."""
     out.mkdir(parents=True, exist_ok=True)
     write_masks(out / MASKS, cams, masks)
     io.write_cameras(out / CAMERAS, cams)
-    io.write_hull(out / HULL, h.occupancy, h.grid.origin, h.grid.voxel_size,
-                  backend=np.array(backend), conservative=np.array(bool(conservative)))
+    io.write_hull(
+        out / HULL,
+        h.occupancy,
+        h.grid.origin,
+        h.grid.voxel_size,
+        backend=np.array(backend),
+        conservative=np.array(bool(conservative)),
+    )
     v, f = mesh if mesh is not None else hull_mod.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
     io.write_ply(out / HULL_MESH, v, f)
     io.write_json(out / TIMINGS, {"timings_s": timings})
@@ -107,8 +112,13 @@ def read_hull_grid(run: Path):
 # ---------------------------------------------------------------- reference
 def write_aligned(run: Path, al, info: dict) -> None:
     """aligned.ply (a part label and its colour per vertex) and aligned.json (``info``)."""
-    io.write_ply(run / ALIGNED, al.vertices, al.faces, colors=PART_COLORS[al.parts],
-                 vertex_attributes={"part": al.parts.astype(np.int32)})
+    io.write_ply(
+        run / ALIGNED,
+        al.vertices,
+        al.faces,
+        colors=PART_COLORS[al.parts],
+        vertex_attributes={"part": al.parts.astype(np.int32)},
+    )
     io.write_json(run / ALIGNED_INFO, info)
 
 
@@ -124,10 +134,18 @@ def read_start(run: Path) -> dict:
     info = io.read_json(run / ALIGNED_INFO)
     for k, shape in (("shape", (6,)), ("body_pose", (64, 3)), ("rotation", (3, 3)), ("translation", (3,))):
         a = np.asarray(info.get(k, []), float)
-        require(a.shape == shape and np.all(np.isfinite(a)), run / ALIGNED_INFO, k,
-                f"an array of shape {shape} (from align_reference)")
-    require(isinstance(info.get("scale"), (int, float)) and info["scale"] > 0, run / ALIGNED_INFO, "scale",
-            "a positive number")
+        require(
+            a.shape == shape and np.all(np.isfinite(a)),
+            run / ALIGNED_INFO,
+            k,
+            f"an array of shape {shape} (from align_reference)",
+        )
+    require(
+        isinstance(info.get("scale"), (int, float)) and info["scale"] > 0,
+        run / ALIGNED_INFO,
+        "scale",
+        "a positive number",
+    )
     return info
 
 
@@ -141,8 +159,14 @@ def write_reference_views(out: Path, cams, views, elapsed: float) -> None:
     with io.atomic_path(out) as tmp:
         tmp.mkdir(parents=True)
         for c, v in zip(cams, views):
-            io.write_npz(tmp / f"{c.id}.npz", mask=v.mask, part=v.part.astype(np.int8), depth=v.depth,
-                         face=v.face, vertex=v.vertex)
+            io.write_npz(
+                tmp / f"{c.id}.npz",
+                mask=v.mask,
+                part=v.part.astype(np.int8),
+                depth=v.depth,
+                face=v.face,
+                vertex=v.vertex,
+            )
             img = np.where(v.mask[..., None], PART_COLORS[np.maximum(v.part, 0)], 0).astype(np.uint8)
             io.write_png(tmp / f"{c.id}_parts.png", img)
         io.write_json(tmp / "render.json", {"views": [c.id for c in cams], "elapsed_s": elapsed})
@@ -202,7 +226,17 @@ def write_candidate(run: Path, name: str, X, F, attrs: dict) -> None:
 def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
     """avatar_fit.ply (grey, a part label per vertex) and fit.json (the fitted body's parameters)."""
     io.write_ply(run / AVATAR_FIT, V, F, colors=grey(len(V)), vertex_attributes={"part": parts.astype(np.int32)})
-    io.write_json(run / FIT_INFO, {
-        "method": "fit", "shape": res.shape, "body_pose": res.body_pose, "similarity": res.similarity,
-        "joints": res.joints, "cost": res.cost, "evaluations": res.evaluations, "rms_px": res.rms_px, **extra})
-
+    io.write_json(
+        run / FIT_INFO,
+        {
+            "method": "fit",
+            "shape": res.shape,
+            "body_pose": res.body_pose,
+            "similarity": res.similarity,
+            "joints": res.joints,
+            "cost": res.cost,
+            "evaluations": res.evaluations,
+            "rms_px": res.rms_px,
+            **extra,
+        },
+    )

@@ -32,8 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from avatar_steps import limbs
+from avatar_steps.errors import SkeletonError
 from avatar_steps.hull import Grid
-from avatar_steps.limbs import UP, at_height, fit_line, path_index_after, smooth, split_point, walk
+from avatar_steps.limbs import UP, at_height, find_legs, fit_line, path_index_after, smooth, split_point, walk
 from avatar_steps.slicing import Slices
 
 # The reference skeleton: Anny's neutral body (shape 0.5), rest pose, as fractions of its
@@ -54,61 +55,62 @@ REFERENCE = {
     "skullbase_below_top": 0.0923,
     # offsets from the hull's features to the joints, body frame (forward F, left L, up),
     # calibrated on the reference body's own hull (workflow/scripts/calibrate_skeleton.py)
-    "hip_offset": (-0.0146, 0.0173),     # (forward, outward) from the thigh's centroid line
-    "sacroiliac_forward": -0.0569,       # from the thighs' centroid lines' midpoint
+    "hip_offset": (-0.0146, 0.0173),  # (forward, outward) from the thigh's centroid line
+    "sacroiliac_forward": -0.0569,  # from the thighs' centroid lines' midpoint
     "vl1_forward": -0.0422,
     "vc7_forward": -0.005,
     "skullbase_forward": -0.0128,
-    "shoulder_forward": -0.0121,         # from the chest's centre line, fraction of the height
-    "shoulder_width": 1.0521,            # outward, in semi-axes of the chest's cross-section
+    "shoulder_forward": -0.0121,  # from the chest's centre line, fraction of the height
+    "shoulder_width": 1.0521,  # outward, in semi-axes of the chest's cross-section
 }
 
 # The 18 limbs, as (parent joint, child joint); HumanoidRoot sits between the hips.
 LIMBS = [
-    ("sacroiliac", "l_hip"), ("l_hip", "l_knee"), ("l_knee", "l_ankle"), ("l_ankle", "l_toe_tip"),
-    ("sacroiliac", "r_hip"), ("r_hip", "r_knee"), ("r_knee", "r_ankle"), ("r_ankle", "r_toe_tip"),
-    ("sacroiliac", "vl1"), ("vl1", "vc7"), ("vc7", "skullbase"), ("skullbase", "head_top"),
-    ("vc7", "l_shoulder"), ("l_shoulder", "l_elbow"), ("l_elbow", "l_wrist"),
-    ("vc7", "r_shoulder"), ("r_shoulder", "r_elbow"), ("r_elbow", "r_wrist"),
+    ("sacroiliac", "l_hip"),
+    ("l_hip", "l_knee"),
+    ("l_knee", "l_ankle"),
+    ("l_ankle", "l_toe_tip"),
+    ("sacroiliac", "r_hip"),
+    ("r_hip", "r_knee"),
+    ("r_knee", "r_ankle"),
+    ("r_ankle", "r_toe_tip"),
+    ("sacroiliac", "vl1"),
+    ("vl1", "vc7"),
+    ("vc7", "skullbase"),
+    ("skullbase", "head_top"),
+    ("vc7", "l_shoulder"),
+    ("l_shoulder", "l_elbow"),
+    ("l_elbow", "l_wrist"),
+    ("vc7", "r_shoulder"),
+    ("r_shoulder", "r_elbow"),
+    ("r_elbow", "r_wrist"),
 ]
-EVAL_JOINTS = ("HumanoidRoot", "skullbase", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r_ankle",
-               "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist", "r_wrist")
-
-
-class SkeletonError(ValueError):
-    """The hull cannot be read as one standing person; says which part was not found."""
-
-    def __init__(self, part: str, expected: str):
-        self.part = part
-        self.expected = expected
-        super().__init__(f"{part}: {expected}")
+EVAL_JOINTS = (
+    "HumanoidRoot",
+    "skullbase",
+    "l_hip",
+    "r_hip",
+    "l_knee",
+    "r_knee",
+    "l_ankle",
+    "r_ankle",
+    "l_shoulder",
+    "r_shoulder",
+    "l_elbow",
+    "r_elbow",
+    "l_wrist",
+    "r_wrist",
+)
 
 
 @dataclass
 class Skeleton:
-    joints: dict          # HAnim name -> (3,) metres
-    limbs: list           # [(parent, child)]
-    boundaries: dict      # body-part boundaries: name -> {"point", "normal", "y"...}
-    parts: dict           # part name -> centroid curve (k, 3) used for its lines
-    forward: np.ndarray   # unit facing direction (horizontal)
+    joints: dict  # HAnim name -> (3,) metres
+    limbs: list  # [(parent, child)]
+    boundaries: dict  # body-part boundaries: name -> {"point", "normal", "y"...}
+    parts: dict  # part name -> centroid curve (k, 3) used for its lines
+    forward: np.ndarray  # unit facing direction (horizontal)
     height: float
-
-
-class _UnionFind:
-    def __init__(self, n):
-        self.p = list(range(n))
-
-    def find(self, a):
-        while self.p[a] != a:
-            self.p[a] = self.p[self.p[a]]
-            a = self.p[a]
-        return a
-
-    def union(self, a, b):
-        ra, rb = self.find(a), self.find(b)
-        if ra != rb:
-            self.p[rb] = ra
-        return ra
 
 
 @dataclass
@@ -118,13 +120,13 @@ class _Trunk:
 
     y_floor: float
     y_crotch: float
-    y_top: float          # head top
-    H: float              # body height, floor to head top
-    chain: list           # blob ids, the crotch first
-    cj: np.ndarray        # their centroids (k, 3)
-    y_arm: float          # armpits
-    chest: list           # blobs just under the armpits
-    neck_i: int           # index in ``chain`` of the neck
+    y_top: float  # head top
+    H: float  # body height, floor to head top
+    chain: list  # blob ids, the crotch first
+    cj: np.ndarray  # their centroids (k, 3)
+    y_arm: float  # armpits
+    chest: list  # blobs just under the armpits
+    neck_i: int  # index in ``chain`` of the neck
 
     def axis_at(self, y):
         cj = self.cj
@@ -142,8 +144,8 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     R = dict(REFERENCE if reference is None else reference)
     vs = grid.voxel_size
     j_floor, y_floor, H0 = _standing_body(occupancy, grid)
-    big = sl.area >= max(4e-4, 0.99 * vs ** 2)
-    crotch_blob, leg_blobs = _legs(sl, big, j_floor, y_floor, H0, vs)
+    big = sl.area >= max(4e-4, 0.99 * vs**2)
+    crotch_blob, leg_blobs = find_legs(sl, big, j_floor, y_floor, H0, vs)
     leg_curves = [limbs.per_slice_centroids(sl, lb) for lb in leg_blobs]
     trunk = _trunk(sl, big, grid, crotch_blob, y_floor, H0)
     leg_curves, leg_blobs, F, Lv = _facing_and_sides(sl, big, trunk, leg_curves, leg_blobs, vs)
@@ -156,8 +158,8 @@ def fit_skeleton(occupancy: np.ndarray, grid: Grid, sl: Slices, reference: dict 
     joints.update(arm_joints)
     parts.update(arm_parts)
     _check_proportions(joints, trunk.H, R)
-    boundaries = _boundaries(sl, joints, crotch_blob, trunk.chain, trunk.neck_i, trunk.y_arm, F)
-    return Skeleton(joints, LIMBS, boundaries, parts, F, trunk.H)
+    parts_bounds = limbs.boundaries(sl, joints, crotch_blob, trunk.chain, trunk.neck_i, trunk.y_arm, F)
+    return Skeleton(joints, LIMBS, parts_bounds, parts, F, trunk.H)
 
 
 def _standing_body(occupancy: np.ndarray, grid: Grid):
@@ -177,7 +179,9 @@ def _standing_body(occupancy: np.ndarray, grid: Grid):
     if H0 < 0.8:
         raise SkeletonError("body", f"a standing person at least 0.8 m tall (the hull is {H0:.2f} m high)")
     if H0 < 1.1 * width:
-        raise SkeletonError("body", f"a standing, vertical body (the hull is {H0:.2f} m high but {width:.2f} m wide: lying?)")
+        raise SkeletonError(
+            "body", f"a standing, vertical body (the hull is {H0:.2f} m high but {width:.2f} m wide: lying?)"
+        )
     return ys[0], y_floor, H0
 
 
@@ -222,8 +226,11 @@ def _facing_and_sides(sl: Slices, big, trunk: _Trunk, leg_curves, leg_blobs, vs:
             foot_dir += low.mean(0) - shin.mean(0)
     foot_dir[1] = 0
     if np.linalg.norm(foot_dir) < max(vs, 0.03):
-        raise SkeletonError("feet", "feet that point forward, to tell front from back (the hull's feet are "
-                            f"not resolved: {np.linalg.norm(foot_dir) * 100:.1f} cm of foot at a {vs * 100:.1f} cm voxel)")
+        raise SkeletonError(
+            "feet",
+            "feet that point forward, to tell front from back (the hull's feet are "
+            f"not resolved: {np.linalg.norm(foot_dir) * 100:.1f} cm of foot at a {vs * 100:.1f} cm voxel)",
+        )
     F = limbs.facing(sl, pelvis, foot_dir)
     Lv = np.cross(UP, F)
     mid = [c[len(c) // 2] for c in leg_curves]
@@ -264,8 +271,10 @@ def _fit_legs(trunk: _Trunk, leg_curves, F, Lv, vs: float, win: int, R: dict):
 def _neck_joints(trunk: _Trunk, chest_fwd, R: dict) -> dict:
     """vc7 and skullbase: on the trunk's axis, moved along the chest's forward direction."""
     y_floor, H = trunk.y_floor, trunk.H
-    return {"vc7": trunk.axis_at(y_floor + R["vc7_height"] * H) + chest_fwd * R["vc7_forward"] * H,
-            "skullbase": trunk.axis_at(trunk.y_top - R["skullbase_below_top"] * H) + chest_fwd * R["skullbase_forward"] * H}
+    return {
+        "vc7": trunk.axis_at(y_floor + R["vc7_height"] * H) + chest_fwd * R["vc7_forward"] * H,
+        "skullbase": trunk.axis_at(trunk.y_top - R["skullbase_below_top"] * H) + chest_fwd * R["skullbase_forward"] * H,
+    }
 
 
 def _fit_torso(sl: Slices, trunk: _Trunk, hip_lines, F, Lv, R: dict):
@@ -276,13 +285,18 @@ def _fit_torso(sl: Slices, trunk: _Trunk, hip_lines, F, Lv, R: dict):
     centre = limbs.chest_centre(sl, chest)
     chest_left = limbs.chest_left(sl, chest, Lv)
     chest_fwd = np.cross(chest_left, UP)
-    joints["sacroiliac"] = np.mean(hip_lines, axis=0) + UP * (R["sacroiliac_height"] - R["hip_height"]) * H + F * R["sacroiliac_forward"] * H
+    joints["sacroiliac"] = (
+        np.mean(hip_lines, axis=0)
+        + UP * (R["sacroiliac_height"] - R["hip_height"]) * H
+        + F * R["sacroiliac_forward"] * H
+    )
     y_vl1 = y_floor + R["vl1_height"] * H
-    joints["vl1"] = (trunk.axis_at(y_vl1) if y_vl1 < trunk.y_arm else np.array([centre[0], y_vl1, centre[2]])) \
-        + F * R["vl1_forward"] * H
+    joints["vl1"] = (trunk.axis_at(y_vl1) if y_vl1 < trunk.y_arm else np.array([centre[0], y_vl1, centre[2]])) + F * R[
+        "vl1_forward"
+    ] * H
     joints.update(_neck_joints(trunk, chest_fwd, R))
     joints["head_top"] = np.array([cj[-1, 0], trunk.y_top, cj[-1, 2]])
-    parts = {"torso": cj[: trunk.neck_i + 1], "head": cj[trunk.neck_i:]}
+    parts = {"torso": cj[: trunk.neck_i + 1], "head": cj[trunk.neck_i :]}
     return joints, parts, centre, chest_left
 
 
@@ -293,7 +307,7 @@ def _fit_arms(occupancy, grid: Grid, sl: Slices, trunk: _Trunk, leg_blobs, centr
     vs, H, chest = grid.voxel_size, trunk.H, trunk.chest
     joints, parts = {}, {}
     arm_mask = limbs.arm_candidates(occupancy, grid, sl, leg_blobs, trunk.chain, chest, trunk.y_arm, trunk.neck_i)
-    arms = limbs.arm_components(arm_mask, grid, max(4e-4, 20 * vs ** 3), centre, chest_left)
+    arms = limbs.arm_components(arm_mask, grid, max(4e-4, 20 * vs**3), centre, chest_left)
     if len(arms) < 2:
         raise SkeletonError("arms", f"two arms beside the torso (found {len(arms)})")
     y_sh = trunk.y_floor + R["shoulder_height"] * H
@@ -309,13 +323,16 @@ def _fit_arms(occupancy, grid: Grid, sl: Slices, trunk: _Trunk, leg_blobs, centr
         chest_fwd = np.cross(chest_left, UP)
         joints.update(_neck_joints(trunk, chest_fwd, R))
     for side, sgn, curve in (("l", 1.0, curves[0]), ("r", -1.0, curves[1])):
-        shoulder = np.array([centre[0], y_sh, centre[2]]) + chest_fwd * R["shoulder_forward"] * H \
+        shoulder = (
+            np.array([centre[0], y_sh, centre[2]])
+            + chest_fwd * R["shoulder_forward"] * H
             + sgn * chest_left * R["shoulder_width"] * half_width
+        )
         tip = curve[0]
         path = smooth(curve, win)
         path[0] = tip
         wrist = walk(path, [R["hand"] * H])[0]
-        rest = np.vstack([wrist, path[path_index_after(path, R["hand"] * H):], shoulder])
+        rest = np.vstack([wrist, path[path_index_after(path, R["hand"] * H) :], shoulder])
         elbow = split_point(rest, wrist, shoulder, R["forearm"] / (R["forearm"] + R["upper_arm"]))
         joints[f"{side}_wrist"], joints[f"{side}_elbow"], joints[f"{side}_shoulder"] = wrist, elbow, shoulder
         joints[f"{side}_hand_tip"] = tip
@@ -335,7 +352,7 @@ def main_body(occupancy: np.ndarray, vs: float) -> tuple[np.ndarray, list]:
     lab, n = label(occupancy, structure=np.ones((3, 3, 3), bool))
     if n <= 1:
         return occupancy, []
-    vol = np.bincount(lab.ravel())[1:] * vs ** 3
+    vol = np.bincount(lab.ravel())[1:] * vs**3
     main = vol.max()
     small = np.nonzero(vol < PHANTOM_FRACTION * main)[0]
     keep = np.ones(n + 1, bool)
@@ -351,12 +368,16 @@ def _check_one_body(occupancy: np.ndarray, vs: float) -> None:
     lab, n = label(occupancy, structure=np.ones((3, 3, 3), bool))
     if n <= 1:
         return
-    vol = np.bincount(lab.ravel())[1:] * vs ** 3
+    vol = np.bincount(lab.ravel())[1:] * vs**3
     parts = np.sort(vol)[::-1]
     others = parts[1:][parts[1:] > max(0.02 * parts[0], 0.001)]
     if len(others):
-        raise SkeletonError("body", f"one person (the hull has {1 + len(others)} separate parts of "
-                            + ", ".join(f"{v * 1000:.1f}" for v in [parts[0], *others]) + " litres)")
+        raise SkeletonError(
+            "body",
+            f"one person (the hull has {1 + len(others)} separate parts of "
+            + ", ".join(f"{v * 1000:.1f}" for v in [parts[0], *others])
+            + " litres)",
+        )
 
 
 def _check_proportions(joints: dict, H: float, R: dict) -> None:
@@ -372,65 +393,24 @@ def _check_proportions(joints: dict, H: float, R: dict) -> None:
         length = float(np.linalg.norm(a - b))
         got[name] = length
         if not 0.6 * frac * H <= length <= 1.5 * frac * H:
-            raise SkeletonError(name, f"a limb of human proportions (found {length:.2f} m, expected about "
-                                f"{frac * H:.2f} m for a body {H:.2f} m tall)")
+            raise SkeletonError(
+                name,
+                f"a limb of human proportions (found {length:.2f} m, expected about "
+                f"{frac * H:.2f} m for a body {H:.2f} m tall)",
+            )
     for a, b in (("left arm", "right arm"), ("left leg", "right leg")):
         if abs(got[a] - got[b]) > 0.3 * max(got[a], got[b]):
             raise SkeletonError(a, f"about the length of the {b} ({got[a]:.2f} m against {got[b]:.2f} m)")
-
-
-def _legs(sl: Slices, big, j_floor: int, y_floor: float, H: float, vs: float):
-    """The crotch blob and the blobs of the two legs: parts standing on the floor, joined going up."""
-    n = len(sl)
-    uf = _UnionFind(n)
-    floor_slices = int(np.ceil(0.10 / vs)) + 1
-    is_floor = np.array([big[b] and sl.index[b] <= j_floor + floor_slices for b in range(n)])
-    floor_of = {}  # root -> stands on the floor
-    for b in np.argsort(sl.index, kind="stable").tolist():
-        if not big[b]:
-            continue
-        roots = {uf.find(d) for d in sl.down[b] if big[d]}
-        standing = [r for r in roots if floor_of.get(r, False)]
-        if len(standing) >= 2 and sl.centroid[b, 1] - y_floor > 0.25 * H:
-            j = sl.index[b]
-            legs = [[k for k in range(n) if big[k] and sl.index[k] < j and uf.find(k) == r] for r in standing[:2]]
-            for lb in legs:
-                ylo, yhi = sl.centroid[lb, 1].min(), sl.centroid[lb, 1].max()
-                if len(lb) < 4 or yhi - ylo < 0.2 * H:
-                    raise SkeletonError("legs", "two legs reaching from the floor to the crotch")
-            return b, legs
-        f = is_floor[b] or any(floor_of.get(r, False) for r in roots)
-        for r in roots:
-            uf.union(b, r)
-        floor_of[uf.find(b)] = f
-    raise SkeletonError("legs", "two legs standing on the floor that join at a crotch (the hull does not split into two legs)")
-
-
-def _boundaries(sl, joints, crotch_blob, chain, neck_i, y_arm, F) -> dict:
-    """Body-part boundaries to divide the images later: planes with a point and a normal."""
-    out = {}
-    c = sl.centroid[crotch_blob]
-    out["crotch"] = {"point": c, "normal": UP, "blob": int(crotch_blob)}
-    nb = chain[neck_i]
-    out["neck"] = {"point": sl.centroid[nb], "normal": UP, "blob": int(nb)}
-    for side in ("l", "r"):
-        sh = joints[f"{side}_shoulder"]
-        out[f"{side}_armpit"] = {"point": np.array([sh[0], y_arm, sh[2]]), "normal": UP}
-        for joint, a, b in (("elbow", "shoulder", "wrist"), ("knee", "hip", "ankle"), ("wrist", "elbow", "hand_tip")):
-            pa, pb = joints.get(f"{side}_{a}"), joints.get(f"{side}_{b}")
-            if pa is None or pb is None:
-                continue
-            n = pb - pa
-            out[f"{side}_{joint}"] = {"point": joints[f"{side}_{joint}"], "normal": n / np.linalg.norm(n)}
-    return out
 
 
 def skeleton_to_json(sk: Skeleton) -> dict:
     return {
         "joints": {k: [float(x) for x in v] for k, v in sk.joints.items()},
         "limbs": [list(limb) for limb in sk.limbs],
-        "boundaries": {k: {kk: (vv.tolist() if isinstance(vv, np.ndarray) else vv) for kk, vv in v.items()}
-                       for k, v in sk.boundaries.items()},
+        "boundaries": {
+            k: {kk: (vv.tolist() if isinstance(vv, np.ndarray) else vv) for kk, vv in v.items()}
+            for k, v in sk.boundaries.items()
+        },
         "forward": sk.forward.tolist(),
         "height_m": float(sk.height),
     }
@@ -438,5 +418,8 @@ def skeleton_to_json(sk: Skeleton) -> dict:
 
 def joint_errors(joints: dict, truth: dict, names=EVAL_JOINTS) -> dict:
     """Euclidean error (metres) of each evaluation joint present in both."""
-    return {k: float(np.linalg.norm(np.asarray(joints[k]) - np.asarray(truth[k]))) for k in names
-            if k in joints and k in truth}
+    return {
+        k: float(np.linalg.norm(np.asarray(joints[k]) - np.asarray(truth[k])))
+        for k in names
+        if k in joints and k in truth
+    }

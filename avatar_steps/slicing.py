@@ -50,8 +50,8 @@ class Slices:
     labels: np.ndarray
     track: np.ndarray = None
     events: list = field(default_factory=list)
-    up: list = field(default_factory=list)     # blobs of the slice above that overlap (axis y)
-    down: list = field(default_factory=list)   # blobs of the slice below that overlap
+    up: list = field(default_factory=list)  # blobs of the slice above that overlap (axis y)
+    down: list = field(default_factory=list)  # blobs of the slice below that overlap
 
     def __len__(self):
         return len(self.index)
@@ -82,8 +82,9 @@ def slice_volume(occupancy: np.ndarray, grid: Grid, axis: str = "y", mask_offset
     centroid[:, ua] = m["cx"]
     centroid[:, va] = m["cy"]
     centroid[:, a] = grid.origin[a] + (index + 0.5) * grid.voxel_size
-    return Slices(axis, index, count * grid.voxel_size ** 2, centroid, m["phi"], m["alpha"], m["beta"],
-                  m["eccentricity"], labels)
+    return Slices(
+        axis, index, count * grid.voxel_size**2, centroid, m["phi"], m["alpha"], m["beta"], m["eccentricity"], labels
+    )
 
 
 @dataclass(frozen=True)
@@ -92,11 +93,11 @@ class TrackParams:
 
     distance_m: float = 0.03
     distance_voxels: float = 2.5
-    area_ratio: float = 0.4       # |dA| <= area_ratio * max(A) + area_voxels * vs^2
+    area_ratio: float = 0.4  # |dA| <= area_ratio * max(A) + area_voxels * vs^2
     area_voxels: float = 6.0
-    shape_ratio: float = 0.35     # |d alpha| <= shape_ratio * max(alpha) + shape_voxels * vs
+    shape_ratio: float = 0.35  # |d alpha| <= shape_ratio * max(alpha) + shape_voxels * vs
     shape_voxels: float = 1.5
-    min_area_m2: float = 4e-4     # blobs smaller than this and min_area_voxels * vs^2 are specks
+    min_area_m2: float = 4e-4  # blobs smaller than this and min_area_voxels * vs^2 are specks
     min_area_voxels: float = 0.99
 
 
@@ -120,7 +121,7 @@ def track_blobs(sl: Slices, voxel_size: float, params: TrackParams = TrackParams
     upper = lab[1:]
     for du in (-1, 0, 1):
         for dv in (-1, 0, 1):
-            lower = pad[:-1, 1 + du:pad.shape[1] - 1 + du, 1 + dv:pad.shape[2] - 1 + dv]
+            lower = pad[:-1, 1 + du : pad.shape[1] - 1 + du, 1 + dv : pad.shape[2] - 1 + dv]
             both = (upper > 0) & (lower > 0)
             codes.append(upper[both].astype(np.int64) * (n + 1) + lower[both])
     pairs = np.unique(np.concatenate(codes))
@@ -131,7 +132,7 @@ def track_blobs(sl: Slices, voxel_size: float, params: TrackParams = TrackParams
         down[u - 1].append(d - 1)
         up[d - 1].append(u - 1)
     # Specks (a voxel or two of hull noise) neither start parts nor split or merge them.
-    speck = sl.area < max(params.min_area_m2, params.min_area_voxels * voxel_size ** 2)
+    speck = sl.area < max(params.min_area_m2, params.min_area_voxels * voxel_size**2)
     up = [[p for p in ps if not speck[p]] for ps in up]
     down = [[d for d in ds if not speck[d]] for ds in down]
     track = np.full(n, -1)
@@ -155,9 +156,11 @@ def track_blobs(sl: Slices, voxel_size: float, params: TrackParams = TrackParams
             dist = np.hypot(*(sl.centroid[b, [ua, va]] - sl.centroid[p, [ua, va]]))
             da = abs(sl.area[b] - sl.area[p])
             dal = abs(sl.alpha[b] - sl.alpha[p])
-            ok = (dist <= dmax
-                  and da <= params.area_ratio * max(sl.area[b], sl.area[p]) + params.area_voxels * voxel_size ** 2
-                  and dal <= params.shape_ratio * max(sl.alpha[b], sl.alpha[p]) + params.shape_voxels * voxel_size)
+            ok = (
+                dist <= dmax
+                and da <= params.area_ratio * max(sl.area[b], sl.area[p]) + params.area_voxels * voxel_size**2
+                and dal <= params.shape_ratio * max(sl.alpha[b], sl.alpha[p]) + params.shape_voxels * voxel_size
+            )
             if ok:
                 track[b] = track[p]
                 continue
@@ -187,7 +190,7 @@ def reslice_discontinuities(occupancy: np.ndarray, grid: Grid, sl: Slices, margi
         if not ev or not (sl.alpha[b] > 2.0 * sl.beta[b] and sl.alpha[b] > 0.12):
             continue
         j = int(sl.index[b])
-        key = (j // max(m, 1))
+        key = j // max(m, 1)
         if key in seen:
             continue
         seen.add(key)
@@ -200,6 +203,7 @@ def reslice_discontinuities(occupancy: np.ndarray, grid: Grid, sl: Slices, margi
 
 def slices_to_json(sl: Slices, extra: list = ()) -> dict:
     """``slices.json``: one record per blob (docs/conventions.md)."""
+
     def rows(s: Slices, tracked: bool):
         for k in range(len(s)):
             ev = s.events[k] if tracked and s.events else []
@@ -220,5 +224,7 @@ def slices_to_json(sl: Slices, extra: list = ()) -> dict:
     blobs = list(rows(sl, True))
     for s in extra:
         blobs.extend(rows(s, False))
-    return {"units": "metres; orientation in radians from the plane's first axis (y: x->z, x: z->y, z: x->y)",
-            "blobs": blobs}
+    return {
+        "units": "metres; orientation in radians from the plane's first axis (y: x->z, x: z->y, z: x->y)",
+        "blobs": blobs,
+    }

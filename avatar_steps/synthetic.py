@@ -45,8 +45,8 @@ class Spec:
     light_dir: tuple
     ambient: float
     heldout: bool = False
-    capture: dict | None = None        # captured-style rendering (see :func:`render_spec`)
-    nominal: list | None = None        # the turntable's nominal cameras (what a user would measure)
+    capture: dict | None = None  # captured-style rendering (see :func:`render_spec`)
+    nominal: list | None = None  # the turntable's nominal cameras (what a user would measure)
     target_height_m: float = 0.85
 
 
@@ -63,7 +63,9 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
     shape = [float(shp.get(k, 0.5)) for k in SHAPE_KEYS]
     names = set(body_mod.rig().names) if subj.get("pose") else set()
     for bone in subj.get("pose", {}):
-        require(bone in names, path, f"subject.pose.{bone}", "a MakeHuman bone name of the Anny rig (e.g. upperarm01.L)")
+        require(
+            bone in names, path, f"subject.pose.{bone}", "a MakeHuman bone name of the Anny rig (e.g. upperarm01.L)"
+        )
     clothing = dict(DEFAULT_CLOTHING)
     clothing.update(subj.get("clothing", {}))
     cam = data["cameras"]
@@ -81,8 +83,15 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
         angles = [a[i] + gaps[i] / 2 for i in range(len(a))]
         ids = [f"heldout_{i:02d}" for i in range(len(angles))]
     cams = turntable_cameras(
-        angles, cam["distance_m"], cam["height_m"], cam.get("target_height_m", 0.85),
-        img["width"], img["height"], cam["focal_px"], principal_point=pp, ids=ids,
+        angles,
+        cam["distance_m"],
+        cam["height_m"],
+        cam.get("target_height_m", 0.85),
+        img["width"],
+        img["height"],
+        cam["focal_px"],
+        principal_point=pp,
+        ids=ids,
     )
     light = data.get("lighting", {})
     capture = data.get("capture")
@@ -100,17 +109,29 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
             h = cam["height_m"] + jr.normal(0, jit.get("height_m", 0.0))
             th = a + jr.normal(0, jit.get("angle_deg", 0.0))
             f = cam["focal_px"] * (1 + jr.normal(0, jit.get("focal", 0.0)))
-            true_cams.append(turntable_cameras([th], d, h, cam.get("target_height_m", 0.85), img["width"], img["height"],
-                                               f, principal_point=pp)[0])
+            true_cams.append(
+                turntable_cameras(
+                    [th], d, h, cam.get("target_height_m", 0.85), img["width"], img["height"], f, principal_point=pp
+                )[0]
+            )
         cams = [type(c)(n.id, c.width, c.height, c.K, c.R, c.t) for c, n in zip(true_cams, nominal)]
     return Spec(
-        name=data["name"] + ("_heldout" if heldout else ""), seed=int(data.get("seed", 0)), heldout=heldout,
-        shape=shape, pose=dict(subj.get("pose", {})),
-        yaw_deg=float(subj.get("yaw_deg", 0.0)), clothing=clothing, texture=float(subj.get("texture", 0.04)),
-        cameras=cams, background=dict(data.get("background", {"kind": "gradient"})),
+        name=data["name"] + ("_heldout" if heldout else ""),
+        seed=int(data.get("seed", 0)),
+        heldout=heldout,
+        shape=shape,
+        pose=dict(subj.get("pose", {})),
+        yaw_deg=float(subj.get("yaw_deg", 0.0)),
+        clothing=clothing,
+        texture=float(subj.get("texture", 0.04)),
+        cameras=cams,
+        background=dict(data.get("background", {"kind": "gradient"})),
         noise_sigma=float(data.get("noise", {}).get("sigma", 1.5)),
-        light_dir=tuple(light.get("direction", (0.3, 0.8, 0.5))), ambient=float(light.get("ambient", 0.35)),
-        capture=capture, nominal=nominal, target_height_m=float(cam.get("target_height_m", 0.85)),
+        light_dir=tuple(light.get("direction", (0.3, 0.8, 0.5))),
+        ambient=float(light.get("ambient", 0.35)),
+        capture=capture,
+        nominal=nominal,
+        target_height_m=float(cam.get("target_height_m", 0.85)),
     )
 
 
@@ -162,7 +183,7 @@ def background_image(cam: Camera, bg: dict, rng: np.random.Generator) -> np.ndar
             x0, y0 = int(rng.uniform(-0.1, 1.0) * w), int(rng.uniform(0.05, 0.9) * h)
             # Furniture: muted greys and browns around the wall's own tone.
             colour = np.clip(c1 * rng.uniform(0.55, 1.25) + rng.normal(0, 0.05, 3), 0, 1)
-            out[max(0, y0):max(0, y0 + bh), max(0, x0):max(0, x0 + bw)] = colour
+            out[max(0, y0) : max(0, y0 + bh), max(0, x0) : max(0, x0 + bw)] = colour
         out = cv2.GaussianBlur(out, (0, 0), 0.8)
     return out
 
@@ -237,9 +258,13 @@ def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) ->
         import yaml
 
         captured = spec.capture is not None
-        meta = {"name": spec.name, "kind": "captured" if captured else "synthetic", "views": ids,
-                "notes": f"rendered by avatar_steps from {spec_path or 'a spec'} (seed {spec.seed})"
-                         + ("; captured-style: rough turntable numbers only, true cameras in gt/" if captured else "")}
+        meta = {
+            "name": spec.name,
+            "kind": "captured" if captured else "synthetic",
+            "views": ids,
+            "notes": f"rendered by avatar_steps from {spec_path or 'a spec'} (seed {spec.seed})"
+            + ("; captured-style: rough turntable numbers only, true cameras in gt/" if captured else ""),
+        }
         if captured:
             meta["turntable"] = turntable_block(spec, ds)
         else:
@@ -254,8 +279,9 @@ def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) ->
                 io.write_png(tmp / "images" / f"{c.id}.png", img)
                 io.write_png(tmp / "backgrounds" / f"{c.id}.png", plate)
             io.write_mask(tmp / "gt" / "masks" / f"{c.id}.png", m)
-        io.write_ply(tmp / "gt" / "mesh.ply", ds.body.vertices, ds.body.faces,
-                     colors=np.rint(ds.colors * 255).astype(np.uint8))
+        io.write_ply(
+            tmp / "gt" / "mesh.ply", ds.body.vertices, ds.body.faces, colors=np.rint(ds.colors * 255).astype(np.uint8)
+        )
         io.write_json(tmp / "gt" / "joints.json", {"joints": ds.body.joints})
         io.write_json(tmp / "gt" / "parts.json", {"parts": list(body_mod.PARTS), "labels": ds.body.parts})
         io.write_cameras(tmp / "gt" / "cameras.json", ds.cameras)
@@ -301,9 +327,14 @@ def population_member(data: dict, member: int, path) -> dict:
     arm = draw(R.get("arm_abduction_deg", [0, 0]))
     elbow = draw(R.get("elbow_deg", [0, 0]))
     leg = draw(R.get("leg_abduction_deg", [0, 0]))
-    subj["pose"] = {"upperarm01.L": [0, 0, arm], "upperarm01.R": [0, 0, -arm],
-                    "lowerarm01.L": [0, 0, elbow], "lowerarm01.R": [0, 0, -elbow],
-                    "upperleg01.L": [0, 0, leg], "upperleg01.R": [0, 0, -leg]}
+    subj["pose"] = {
+        "upperarm01.L": [0, 0, arm],
+        "upperarm01.R": [0, 0, -arm],
+        "lowerarm01.L": [0, 0, elbow],
+        "lowerarm01.R": [0, 0, -elbow],
+        "upperleg01.L": [0, 0, leg],
+        "upperleg01.R": [0, 0, -leg],
+    }
     subj["yaw_deg"] = draw(R.get("yaw_deg", [0, 0]))
     subj["clothing"] = {k: [float(rng.uniform(lo, hi)) for lo, hi in zip(*v)] for k, v in R.get("clothing", {}).items()}
     spec["subject"] = subj

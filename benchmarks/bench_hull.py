@@ -74,7 +74,7 @@ def measure(fn, budget_s: float, max_repeats: int, slow_s: float, memory: bool =
     if memory:
         tracemalloc.start()
         fn()
-        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
     return Timing(float(np.median(ts)), n, peak, result)
 
@@ -129,7 +129,7 @@ def numpy_projection(cams, masks, grid: hull.Grid, chunk: int = 1 << 21) -> np.n
             hit = np.zeros(len(idx), bool)
             hit[ok] = m[v[ok], u[ok]]
             inside &= hit
-        out[s:s + chunk] = inside
+        out[s : s + chunk] = inside
     return out.reshape(grid.shape)
 
 
@@ -141,7 +141,9 @@ def open3d_carve(cams, grid: hull.Grid, images):
     vg = o3d.geometry.VoxelGrid.create_dense(grid.origin, np.zeros(3), grid.voxel_size, *size)
     for c, img in zip(cams, images):
         params = o3d.camera.PinholeCameraParameters()
-        params.intrinsic = o3d.camera.PinholeCameraIntrinsic(c.width, c.height, c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2])
+        params.intrinsic = o3d.camera.PinholeCameraIntrinsic(
+            c.width, c.height, c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2]
+        )
         params.extrinsic = c.gl_view()
         vg.carve_silhouette(img, params, keep_voxels_outside_image=False)
     return vg
@@ -155,7 +157,10 @@ def methods(cams, masks, o3d_images):
         "cpu_sweep": ("CPU plane sweep (paper, OpenCV)", lambda g: hull.carve_cpu(cams, masks, g) >= V),
         "gl_sweep": ("moderngl plane sweep (llvmpipe)", lambda g: hull.carve_gl(cams, masks, g) >= V),
         "octree_conservative": ("octree, footprint test", lambda g: hull.carve_octree(cams, masks, g, True)),
-        "conservative": ("footprint sweep (carve_conservative)", lambda g: hull.carve_conservative(cams, masks, g) >= V),
+        "conservative": (
+            "footprint sweep (carve_conservative)",
+            lambda g: hull.carve_conservative(cams, masks, g) >= V,
+        ),
         "numpy_projection": ("NumPy: project every voxel", lambda g: numpy_projection(cams, masks, g)),
         "open3d_carve": ("Open3D VoxelGrid.carve_silhouette", lambda g: open3d_carve(cams, g, o3d_images)),
     }
@@ -168,16 +173,20 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
     times = {}
     for n in args.sizes:
         grid = cube(n)
-        print(f"\n{n}^3, {V} views of {image} (cubic 2 m box; median of repeats after a warm-up; "
-              f"peak traced memory of one run):")
+        print(
+            f"\n{n}^3, {V} views of {image} (cubic 2 m box; median of repeats after a warm-up; "
+            f"peak traced memory of one run):"
+        )
         res = {}
         for name, (label, fn) in ms.items():
             prev = times.get(name, {})
             if prev and n > max(prev) and n > 256:
                 est = prev[max(prev)] * (n / max(prev)) ** 3
                 if est > SKIP_ABOVE_S:
-                    print(f"  {label:38s} skipped: about {est:.0f} s a run ({prev[max(prev)]:.1f} s at "
-                          f"{max(prev)}^3 x {(n / max(prev)) ** 3:.0f})")
+                    print(
+                        f"  {label:38s} skipped: about {est:.0f} s a run ({prev[max(prev)]:.1f} s at "
+                        f"{max(prev)}^3 x {(n / max(prev)) ** 3:.0f})"
+                    )
                     continue
             try:
                 t = measure(lambda: fn(grid), args.budget, args.max_repeats, args.slow)
@@ -188,47 +197,84 @@ def bench_resolution(args, cams, masks, o3d_images, rows):
             times.setdefault(name, {})[n] = t.median_s
         # The stage: the silhouettes' box, the carve on its tight grid (n along its longest side), hole filling.
         for name, backend in (("stage_octree", "octree"), ("stage_cpu", "cpu")):
-            t = measure(lambda: hull.visual_hull(cams, masks, n, backend=backend), args.budget, args.max_repeats, args.slow)
+            t = measure(
+                lambda: hull.visual_hull(cams, masks, n, backend=backend), args.budget, args.max_repeats, args.slow
+            )
             res[name] = t
             times.setdefault(name, {})[n] = t.median_s
         base = res["octree"].median_s
-        labels = {**{k: v[0] for k, v in ms.items()},
-                  "stage_octree": "stage: box + octree + fill (tight grid)", "stage_cpu": "stage: box + sweep + fill"}
+        labels = {
+            **{k: v[0] for k, v in ms.items()},
+            "stage_octree": "stage: box + octree + fill (tight grid)",
+            "stage_cpu": "stage: box + sweep + fill",
+        }
         for name, t in res.items():
             extra = f" ({t.note})" if t.note else f" ({t.repeats} runs)"
             mem = f"{t.peak_mib:7.1f} MiB" if np.isfinite(t.peak_mib) and name != "open3d_carve" else "  (not traced)"
             print(f"  {labels[name]:38s} {t.median_s * 1000:10.2f} ms {t.median_s / base:8.1f} x octree  {mem}{extra}")
-            rows.append({"resolution": n, "views": V, "image": image, "method": name, "median_s": t.median_s,
-                         "repeats": t.repeats, "peak_traced_mib": t.peak_mib, "ratio_to_octree": t.median_s / base})
+            rows.append(
+                {
+                    "resolution": n,
+                    "views": V,
+                    "image": image,
+                    "method": name,
+                    "median_s": t.median_s,
+                    "repeats": t.repeats,
+                    "peak_traced_mib": t.peak_mib,
+                    "ratio_to_octree": t.median_s / base,
+                }
+            )
         occ = res["octree"].result
         if "cpu_sweep" in res:
             sweep = res["cpu_sweep"].result
-            print(f"  octree vs CPU sweep: {int((occ != sweep).sum())} of {occ.size} voxels differ "
-                  f"(agreement {float((occ == sweep).mean()):.7f}; exact half-pixel ties)")
+            print(
+                f"  octree vs CPU sweep: {int((occ != sweep).sum())} of {occ.size} voxels differ "
+                f"(agreement {float((occ == sweep).mean()):.7f}; exact half-pixel ties)"
+            )
         if "conservative" in res:
             same = np.array_equal(res["octree_conservative"].result, res["conservative"].result)
             print(f"  octree footprint test identical to carve_conservative: {same}")
         if "numpy_projection" in res:
-            print(f"  octree vs NumPy projection: agreement {float((occ == res['numpy_projection'].result).mean()):.7f}")
+            print(
+                f"  octree vs NumPy projection: agreement {float((occ == res['numpy_projection'].result).mean()):.7f}"
+            )
         if n == 128 and "open3d_carve" in res:
             # In turns, here: measured after the larger sizes, the octree ran 3.3 ms in turns
             # against 2.8 ms alone in the same run (the cause was not found).
             o3d_s, oct_s, ratios = args.turns = interleaved_ratio(cams, masks, o3d_images)
-            print(f"  Open3D and the octree in turns ({TURNS['rounds']} rounds of 1 Open3D run, "
-                  f"{TURNS['warm']} + {TURNS['batch']} octree runs): "
-                  f"Open3D {o3d_s * 1000:.1f} ms, octree {oct_s * 1000:.2f} ms, {o3d_s / oct_s:.0f} x "
-                  f"(per round {np.min(ratios):.0f} to {np.max(ratios):.0f} x)")
-            rows.append({"resolution": 128, "views": V, "image": image, "method": "open3d_over_octree_in_turns",
-                         "median_s": o3d_s, "repeats": len(ratios), "peak_traced_mib": float("nan"),
-                         "ratio_to_octree": o3d_s / oct_s})
+            print(
+                f"  Open3D and the octree in turns ({TURNS['rounds']} rounds of 1 Open3D run, "
+                f"{TURNS['warm']} + {TURNS['batch']} octree runs): "
+                f"Open3D {o3d_s * 1000:.1f} ms, octree {oct_s * 1000:.2f} ms, {o3d_s / oct_s:.0f} x "
+                f"(per round {np.min(ratios):.0f} to {np.max(ratios):.0f} x)"
+            )
+            rows.append(
+                {
+                    "resolution": 128,
+                    "views": V,
+                    "image": image,
+                    "method": "open3d_over_octree_in_turns",
+                    "median_s": o3d_s,
+                    "repeats": len(ratios),
+                    "peak_traced_mib": float("nan"),
+                    "ratio_to_octree": o3d_s / oct_s,
+                }
+            )
     return times
 
 
 TURNS = {"rounds": 15, "warm": 5, "batch": 40}  # the in-turns measurement of the targets' ratio
 
 
-def interleaved_ratio(cams, masks, o3d_images, n: int = 128, rounds: int = TURNS["rounds"], warm: int = TURNS["warm"],
-                      batch: int = TURNS["batch"]):
+def interleaved_ratio(
+    cams,
+    masks,
+    o3d_images,
+    n: int = 128,
+    rounds: int = TURNS["rounds"],
+    warm: int = TURNS["warm"],
+    batch: int = TURNS["batch"],
+):
     """Open3D's carve against the octree's, run in turns: one Open3D run, then ``warm`` untimed
     and ``batch`` timed octree runs, ``rounds`` times, so that both meet the same phases of a
     shared machine, which drift over seconds. (Right after Open3D's run the first few octree
@@ -266,12 +312,25 @@ def bench_series(args, key, settings, cams_masks, rows, path, peer=True):
         ms = methods(cams, masks, o3d_images)
         for n in args.series_sizes:
             for name in ("octree", "cpu_sweep") + (("open3d_carve",) if peer and n <= 128 else ()):
-                t = measure(lambda: ms[name][1](cube(n)), args.budget, args.max_repeats, args.slow, memory=(name == "octree"))
+                t = measure(
+                    lambda: ms[name][1](cube(n)), args.budget, args.max_repeats, args.slow, memory=(name == "octree")
+                )
                 out.setdefault((name, n), {})[setting] = t.median_s
                 mem = f", {t.peak_mib:.0f} MiB" if np.isfinite(t.peak_mib) else ""
-                print(f"  {V:2d} views {image:>9s} {n}^3 {name:14s} {t.median_s * 1000:9.2f} ms ({t.repeats} runs{mem})")
-                rows.append({"resolution": n, "views": V, "image": image, "method": name, "median_s": t.median_s,
-                             "repeats": t.repeats, "peak_traced_mib": t.peak_mib})
+                print(
+                    f"  {V:2d} views {image:>9s} {n}^3 {name:14s} {t.median_s * 1000:9.2f} ms ({t.repeats} runs{mem})"
+                )
+                rows.append(
+                    {
+                        "resolution": n,
+                        "views": V,
+                        "image": image,
+                        "method": name,
+                        "median_s": t.median_s,
+                        "repeats": t.repeats,
+                        "peak_traced_mib": t.peak_mib,
+                    }
+                )
     write_csv(path, rows)
     return out
 
@@ -285,8 +344,17 @@ def bench_stages(args, ds, cams, masks, rows):
     h = hull.visual_hull(cams, masks, 128)
 
     def add(name, t, res=128, views=len(cams)):
-        rows.append({"resolution": res, "views": views, "image": image, "method": name, "median_s": t.median_s,
-                     "repeats": t.repeats, "peak_traced_mib": t.peak_mib})
+        rows.append(
+            {
+                "resolution": res,
+                "views": views,
+                "image": image,
+                "method": name,
+                "median_s": t.median_s,
+                "repeats": t.repeats,
+                "peak_traced_mib": t.peak_mib,
+            }
+        )
         return t.median_s
 
     def pose():
@@ -295,38 +363,66 @@ def bench_stages(args, ds, cams, masks, rows):
 
     m = lambda fn, reps=args.stage_repeats: measure(fn, 1e9, reps, 1e9)  # noqa: E731  (a fixed number of runs)
     t_pose = add("slicing_and_skeleton", m(pose))
-    t_slices = add("slicing_and_tracking", m(lambda: slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid),
-                                                                          h.grid.voxel_size)))
-    print(f"\npose stage at 128^3 (grid {h.grid.shape}, median of {args.stage_repeats}): slicing + tracking "
-          f"{t_slices * 1000:.1f} ms, slicing + skeleton {t_pose * 1000:.1f} ms")
+    t_slices = add(
+        "slicing_and_tracking",
+        m(lambda: slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)),
+    )
+    print(
+        f"\npose stage at 128^3 (grid {h.grid.shape}, median of {args.stage_repeats}): slicing + tracking "
+        f"{t_slices * 1000:.1f} ms, slicing + skeleton {t_pose * 1000:.1f} ms"
+    )
     sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
     al = reference.align(reference.make_reference(), skeleton.fit_skeleton(h.occupancy, h.grid, sl).joints)
     renderer = MeshRenderer(al.vertices, al.faces, reference.PART_COLORS[al.parts], al.parts)
-    k = iter(range(10 ** 9))
-    t_ref = add("render_reference_view", m(lambda: renderer.render(cams[next(k) % len(cams)]), max(10, args.stage_repeats)),
-                0, 1)
-    print(f"aligned reference ({len(al.faces)} triangles), one {image} view (silhouette, parts, depth): "
-          f"{t_ref * 1000:.1f} ms")
+    k = iter(range(10**9))
+    t_ref = add(
+        "render_reference_view",
+        m(lambda: renderer.render(cams[next(k) % len(cams)]), max(10, args.stage_repeats)),
+        0,
+        1,
+    )
+    print(
+        f"aligned reference ({len(al.faces)} triangles), one {image} view (silhouette, parts, depth): "
+        f"{t_ref * 1000:.1f} ms"
+    )
     hv, hf = hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
     ref_views = reference.render_views(al.vertices, al.faces, al.parts, cams)
     rigid = [body.PARTS.index(p) for p in body.RIGID_PARTS]
-    t_div = add("divide_parts", m(lambda: divide.subject_part_maps(cams, masks, hv, hf,
-                                                                   divide.label_points(hv, al.vertices, al.parts))))
+    t_div = add(
+        "divide_parts",
+        m(lambda: divide.subject_part_maps(cams, masks, hv, hf, divide.label_points(hv, al.vertices, al.parts))),
+    )
     sub = divide.subject_part_maps(cams, masks, hv, hf, divide.label_points(hv, al.vertices, al.parts))
 
     def displace():
-        return mapping.reshape_paper(al.vertices, al.faces, cams, [v.part for v in ref_views], [v.depth for v in ref_views],
-                                     sub, len(body.PARTS), 10, rigid, al.parts)
+        return mapping.reshape_paper(
+            al.vertices,
+            al.faces,
+            cams,
+            [v.part for v in ref_views],
+            [v.depth for v in ref_views],
+            sub,
+            len(body.PARTS),
+            10,
+            rigid,
+            al.parts,
+        )
 
     t_disp = add("displace", m(displace))
-    print(f"geometry stage, {len(cams)} views: divide_parts {t_div * 1000:.1f} ms, displace (map, unproject, "
-          f"merge) {t_disp * 1000:.1f} ms, together {(t_div + t_disp) * 1000:.1f} ms")
+    print(
+        f"geometry stage, {len(cams)} views: divide_parts {t_div * 1000:.1f} ms, displace (map, unproject, "
+        f"merge) {t_disp * 1000:.1f} ms, together {(t_div + t_disp) * 1000:.1f} ms"
+    )
     shape = displace().vertices
-    t_refine = add("refine_silhouettes", m(lambda: mapping.refine_silhouettes(shape, al.faces, cams, masks, 4,
-                                                                              rigid_parts=rigid, parts=al.parts), 3))
+    t_refine = add(
+        "refine_silhouettes",
+        m(lambda: mapping.refine_silhouettes(shape, al.faces, cams, masks, 4, rigid_parts=rigid, parts=al.parts), 3),
+    )
     t_col = add("color", m(lambda: color.vertex_colors(shape, al.faces, cams, ds.images, masks)))
-    print(f"silhouette refinement (4 iterations, {len(cams)} views): {t_refine * 1000:.0f} ms; "
-          f"colouring {len(cams)} views: {t_col * 1000:.1f} ms")
+    print(
+        f"silhouette refinement (4 iterations, {len(cams)} views): {t_refine * 1000:.0f} ms; "
+        f"colouring {len(cams)} views: {t_col * 1000:.1f} ms"
+    )
 
 
 # ---------------------------------------------------------------- output
@@ -347,10 +443,17 @@ def plot(times, views_t, images_t, args, path: Path):
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
-    names = {"octree": "octree", "cpu_sweep": "CPU plane sweep", "gl_sweep": "moderngl sweep",
-             "octree_conservative": "octree, footprint", "conservative": "footprint sweep",
-             "numpy_projection": "NumPy projection", "open3d_carve": "Open3D carve",
-             "stage_octree": "stage (box + octree + fill)", "stage_cpu": "stage (box + sweep + fill)"}
+    names = {
+        "octree": "octree",
+        "cpu_sweep": "CPU plane sweep",
+        "gl_sweep": "moderngl sweep",
+        "octree_conservative": "octree, footprint",
+        "conservative": "footprint sweep",
+        "numpy_projection": "NumPy projection",
+        "open3d_carve": "Open3D carve",
+        "stage_octree": "stage (box + octree + fill)",
+        "stage_cpu": "stage (box + sweep + fill)",
+    }
     colours = dict(zip(names, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     fig, axes = plt.subplots(1, 3, figsize=(17, 5.2))
     ax = axes[0]
@@ -358,20 +461,32 @@ def plot(times, views_t, images_t, args, path: Path):
         ns = sorted(by_n)
         ts = [by_n[n] for n in ns]
         style = "-o" if name in ("octree", "cpu_sweep", "stage_octree") else "--."
-        ax.loglog(ns, np.array(ts) * 1000, style, color=colours[name],
-                  label=f"{names[name]}: N^{exponent(ns, ts):.2f} ({ns[0]}..{ns[-1]})")
+        ax.loglog(
+            ns,
+            np.array(ts) * 1000,
+            style,
+            color=colours[name],
+            label=f"{names[name]}: N^{exponent(ns, ts):.2f} ({ns[0]}..{ns[-1]})",
+        )
     ax.set_xlabel("voxels along a side N (cubic 2 m box)")
     ax.set_title("hull against resolution, 8 views of 256x512")
     ax.set_xticks(args.sizes, [str(n) for n in args.sizes])
     ax.legend(fontsize=7.5)
-    for ax, series, xlabel, title in ((axes[1], views_t, "views", "against views, 256x512"),
-                                      (axes[2], images_t, "megapixels per image", "against image size, 8 views")):
+    for ax, series, xlabel, title in (
+        (axes[1], views_t, "views", "against views, 256x512"),
+        (axes[2], images_t, "megapixels per image", "against image size, 8 views"),
+    ):
         for (name, n), by_x in sorted(series.items(), key=lambda kv: (kv[0][1], kv[0][0])):
             xs = sorted(by_x)
             ts = [by_x[x] for x in xs]
             xv = np.array(xs, float) if xlabel == "views" else np.array(xs, float) / 1e6
-            ax.loglog(xv, np.array(ts) * 1000, "-o" if n <= 128 else "--s", color=colours[name],
-                      label=f"{names[name]} {n}^3: x^{exponent(xv, ts):.2f}")
+            ax.loglog(
+                xv,
+                np.array(ts) * 1000,
+                "-o" if n <= 128 else "--s",
+                color=colours[name],
+                label=f"{names[name]} {n}^3: x^{exponent(xv, ts):.2f}",
+            )
         ax.set_xlabel(xlabel)
         ax.set_title(f"hull {title}")
         if xlabel == "views":
@@ -408,8 +523,12 @@ def main():
     ap.add_argument("--images", nargs="+", default=["256x512", "512x1024", "1024x2048"])
     ap.add_argument("--series-sizes", type=int, nargs="+", default=[128, 512])
     ap.add_argument("--budget", type=float, default=1.0, help="seconds of timed runs per figure (5..max repeats)")
-    ap.add_argument("--max-repeats", type=int, default=201,
-                    help="at most this many timed runs (at least 5): the fast methods' medians steady on a shared machine")
+    ap.add_argument(
+        "--max-repeats",
+        type=int,
+        default=201,
+        help="at most this many timed runs (at least 5): the fast methods' medians steady on a shared machine",
+    )
     ap.add_argument("--slow", type=float, default=3.0, help="a warm-up longer than this is the only run")
     ap.add_argument("--stage-repeats", type=int, default=7)
     ap.add_argument("--quick", action="store_true", help="64 and 128 only, few repeats, no series, no stages")
@@ -425,8 +544,10 @@ def main():
     t0 = time.perf_counter()
     ds, cams, masks = render()
     o3d_images = [o3d.geometry.Image(np.ascontiguousarray(m.astype(np.float32))) for m in masks]
-    print(f"machine: {cpu_model()}, {os.cpu_count()} cores; numpy {np.__version__}, open3d {o3d.__version__}; "
-          f"wolf, {len(cams)} views of {cams[0].width}x{cams[0].height}")
+    print(
+        f"machine: {cpu_model()}, {os.cpu_count()} cores; numpy {np.__version__}, open3d {o3d.__version__}; "
+        f"wolf, {len(cams)} views of {cams[0].width}x{cams[0].height}"
+    )
     rows = []
     times = bench_resolution(args, cams, masks, o3d_images, rows)
     write_csv(out / "hull.csv", rows)
@@ -439,8 +560,10 @@ def main():
         line = f"\ntargets: octree at 128^3 {o[128] * 1000:.2f} ms (under 5 ms)"
         if args.turns is not None:
             o3d_s, oct_s, ratios = args.turns
-            line += (f", {o3d_s / oct_s:.0f} x faster than Open3D in turns ({t['open3d_carve'][128] / o[128]:.0f} x "
-                     f"from the medians above; at least 150 x)")
+            line += (
+                f", {o3d_s / oct_s:.0f} x faster than Open3D in turns ({t['open3d_carve'][128] / o[128]:.0f} x "
+                f"from the medians above; at least 150 x)"
+            )
         if 512 in o:
             line += f"; 512^3 {o[512] * 1000:.1f} ms (under 150 ms)"
         ns = sorted(o)
@@ -452,7 +575,9 @@ def main():
         views_t = bench_series(args, "views", args.views, sets, [], out / "hull_views.csv")
         sizes = [tuple(int(x) for x in s.split("x")) for s in args.images]
         sets = [(cams, masks) if (w, h) == (cams[0].width, cams[0].height) else render(8, w, h)[1:] for w, h in sizes]
-        images_t = bench_series(args, "image size", [w * h for w, h in sizes], sets, [], out / "hull_images.csv", peer=False)
+        images_t = bench_series(
+            args, "image size", [w * h for w, h in sizes], sets, [], out / "hull_images.csv", peer=False
+        )
         for title, series in (("views", views_t), ("image pixels", images_t)):
             print(f"growth exponent in {title}:")
             for (name, n), by_x in sorted(series.items()):

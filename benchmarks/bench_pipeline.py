@@ -50,8 +50,10 @@ def main():
     spec = synthetic.parse_spec(yaml.safe_load(spec_path.read_text()), spec_path)
     synthetic.write_dataset(synthetic.render_spec(spec), spec, tmp / "wolf", spec_path)
     ds = Dataset(tmp / "wolf")
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; wolf, 8 views of "
-          f"256x512, 128^3; avatar_steps imported in {t_import:.2f} s")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; wolf, 8 views of "
+        f"256x512, 128^3; avatar_steps imported in {t_import:.2f} s"
+    )
     rows = []
     for method in args.methods:
         opts = options(method)
@@ -69,14 +71,18 @@ def main():
         tracemalloc.stop()
         total = float(np.median([r[0] for r in runs]))
         stages = {k: float(np.median([r[1].get(k, 0.0) for r in runs])) for k in runs[0][1]}
-        print(f"\n{method}: whole avatar {total * 1000:.0f} ms (median of {args.repeats} warm runs; cold first run "
-              f"{cold:.2f} s with the model load and GL context); peak traced memory {peak / 2 ** 20:.0f} MiB")
+        print(
+            f"\n{method}: whole avatar {total * 1000:.0f} ms (median of {args.repeats} warm runs; cold first run "
+            f"{cold:.2f} s with the model load and GL context); peak traced memory {peak / 2**20:.0f} MiB"
+        )
         for k, v in stages.items():
             print(f"  {k:18s} {v * 1000:8.1f} ms")
             rows.append({"method": method, "stage": k, "median_s": v})
-        rows += [{"method": method, "stage": "total", "median_s": total},
-                 {"method": method, "stage": "cold_first_run", "median_s": cold},
-                 {"method": method, "stage": "peak_traced_mib", "median_s": peak / 2 ** 20}]
+        rows += [
+            {"method": method, "stage": "total", "median_s": total},
+            {"method": method, "stage": "cold_first_run", "median_s": cold},
+            {"method": method, "stage": "peak_traced_mib", "median_s": peak / 2**20},
+        ]
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["method", "stage", "median_s"])

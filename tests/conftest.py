@@ -55,8 +55,9 @@ def wolf_mesh(wolf):
 
 def run_cli(*args, cwd=None):
     """Run ``python -m avatar_steps ARGS``; return (returncode, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-m", "avatar_steps", *map(str, args)],
-                       capture_output=True, text=True, cwd=cwd or REPO)
+    p = subprocess.run(
+        [sys.executable, "-m", "avatar_steps", *map(str, args)], capture_output=True, text=True, cwd=cwd or REPO
+    )
     return p.returncode, p.stdout, p.stderr
 
 

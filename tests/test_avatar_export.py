@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import WOLF_SPEC, run_cli
 
 
@@ -15,8 +14,13 @@ def wolf_run(wolf, tmp_path_factory):
     held = run.parent / "wolf_heldout"
     steps = [
         ("reconstruct", wolf, run, "--resolution", "128", "--no-avatar"),
-        ("align", run), ("render-reference", run), ("divide", run), ("displace", run), ("fit", run),
-        ("color", wolf, run), ("export", run),
+        ("align", run),
+        ("render-reference", run),
+        ("divide", run),
+        ("displace", run),
+        ("fit", run),
+        ("color", wolf, run),
+        ("export", run),
         ("render", WOLF_SPEC, held, "--heldout"),
         ("evaluate", wolf, run, "--heldout", held),
     ]

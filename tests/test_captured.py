@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 import yaml
+from conftest import REPO, run_cli
 
 from avatar_steps import calibrate, io, synthetic
-from conftest import REPO, run_cli
 
 SPECS = REPO / "datasets_synthetic"
 
@@ -62,9 +62,16 @@ def test_focal_from_height_on_exact_silhouettes():
 @pytest.mark.slow
 def test_pipeline_on_roberto(roberto, tmp_path):
     run = tmp_path / "run"
-    for step in (("reconstruct", roberto, run, "--resolution", "64", "--margin", "2", "--no-avatar"), ("align", run),
-                 ("render-reference", run), ("divide", run), ("displace", run), ("fit", run), ("color", roberto, run),
-                 ("evaluate", roberto, run)):
+    for step in (
+        ("reconstruct", roberto, run, "--resolution", "64", "--margin", "2", "--no-avatar"),
+        ("align", run),
+        ("render-reference", run),
+        ("divide", run),
+        ("displace", run),
+        ("fit", run),
+        ("color", roberto, run),
+        ("evaluate", roberto, run),
+    ):
         rc, _, err = run_cli(*step)
         assert rc == 0, (step, err)
     m = json.loads((run / "metrics.json").read_text())

@@ -5,9 +5,9 @@ import json
 
 import pytest
 import yaml
+from conftest import REPO, run_cli
 
 from avatar_steps import check, damage, synthetic
-from conftest import REPO, run_cli
 
 
 def _damaged(wolf, tmp_path, fn):

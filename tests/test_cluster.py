@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import REPO, WOLF_SPEC
 
 CLUSTER = Path(__file__).parent / "cluster"
@@ -31,10 +30,16 @@ def slurm():
 def _config(tmp_path, name):
     cfg = tmp_path / f"{name}.yaml"
     res = tmp_path / name
-    cfg.write_text(yaml.safe_dump({
-        "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
-        "views": [4, 8], "resolutions": [48, 64], "results": str(res),
-    }))
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
+                "views": [4, 8],
+                "resolutions": [48, 64],
+                "results": str(res),
+            }
+        )
+    )
     return cfg, res
 
 
@@ -75,29 +80,65 @@ def test_sweep_on_slurm_equals_local(slurm, tmp_path):
     cfg, res = _config(tmp_path, "slurm")
     logdir = tmp_path / "slurm_logs"
     p = subprocess.run(
-        [SNAKEMAKE, *_targets(res), "--executor", "slurm", "--jobs", "8", "--configfile", str(cfg),
-         "--directory", str(REPO), "--slurm-status-command", "squeue", "--slurm-no-account",
-         "--slurm-logdir", str(logdir), "--slurm-keep-successful-logs", "--latency-wait", "30",
-         "--seconds-between-status-checks", "2", "--slurm-init-seconds-before-status-checks", "2",
-         "--default-resources", "slurm_partition=debug", "mem_mb=1000", "runtime=20"],
-        capture_output=True, text=True, cwd=REPO, timeout=1500)
+        [
+            SNAKEMAKE,
+            *_targets(res),
+            "--executor",
+            "slurm",
+            "--jobs",
+            "8",
+            "--configfile",
+            str(cfg),
+            "--directory",
+            str(REPO),
+            "--slurm-status-command",
+            "squeue",
+            "--slurm-no-account",
+            "--slurm-logdir",
+            str(logdir),
+            "--slurm-keep-successful-logs",
+            "--latency-wait",
+            "30",
+            "--seconds-between-status-checks",
+            "2",
+            "--slurm-init-seconds-before-status-checks",
+            "2",
+            "--default-resources",
+            "slurm_partition=debug",
+            "mem_mb=1000",
+            "runtime=20",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=1500,
+    )
     out = p.stdout + p.stderr
     assert p.returncode == 0, out[-4000:]
-    ids = sorted(set(re.findall(r"SLURM jobid (\d+)", out)) | set(re.findall(r"slurm_jobid=(\d+)", out))
-                 | set(re.findall(r"external jobid '?(\d+)", out)))
+    ids = sorted(
+        set(re.findall(r"SLURM jobid (\d+)", out))
+        | set(re.findall(r"slurm_jobid=(\d+)", out))
+        | set(re.findall(r"external jobid '?(\d+)", out))
+    )
     print(f"SLURM job ids: {' '.join(ids)}")
     assert len(ids) >= 3 + 3 * len(RUNS), out[-3000:]  # render, segment, calibrate; hull, slices, skeleton
     assert any(logdir.rglob("*.log")), "no SLURM job logs"
     cfg_local, res_local = _config(tmp_path, "local")
-    q = subprocess.run([SNAKEMAKE, *_targets(res_local), "--cores", "2", "--configfile", str(cfg_local),
-                        "--directory", str(REPO)], capture_output=True, text=True, cwd=REPO)
+    q = subprocess.run(
+        [SNAKEMAKE, *_targets(res_local), "--cores", "2", "--configfile", str(cfg_local), "--directory", str(REPO)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     assert q.returncode == 0, q.stdout[-3000:]
     a, b = _results(res), _results(res_local)
     assert len(a) == 4
     for k in a:
         assert a[k]["hull"] == b[k]["hull"], k  # byte for byte
-    _close({k: {"skeleton": v["skeleton"], "slices": v["slices"]} for k, v in a.items()},
-           {k: {"skeleton": v["skeleton"], "slices": v["slices"]} for k, v in b.items()})
+    _close(
+        {k: {"skeleton": v["skeleton"], "slices": v["slices"]} for k, v in a.items()},
+        {k: {"skeleton": v["skeleton"], "slices": v["slices"]} for k, v in b.items()},
+    )
 
 
 @pytest.mark.cluster
@@ -112,23 +153,50 @@ def test_a_failing_job_fails_alone_on_slurm(slurm, tmp_path, wolf):
     img.unlink()
     res = tmp_path / "res"
     cfg = tmp_path / "c.yaml"
-    cfg.write_text(yaml.safe_dump({
-        "datasets": [{"name": "good", "spec": str(WOLF_SPEC)}, {"name": "bad", "path": str(bad)}],
-        "views": [4], "resolutions": [48], "results": str(res),
-    }))
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "datasets": [{"name": "good", "spec": str(WOLF_SPEC)}, {"name": "bad", "path": str(bad)}],
+                "views": [4],
+                "resolutions": [48],
+                "results": str(res),
+            }
+        )
+    )
     targets = [str(res / d / "v4_r48" / "skeleton.json") for d in ("good", "bad")]
-    cmd = [SNAKEMAKE, *targets, "--executor", "slurm", "--jobs", "8", "--configfile", str(cfg),
-           "--directory", str(REPO), "--slurm-status-command", "squeue", "--slurm-no-account",
-           "--keep-going", "--latency-wait", "30", "--seconds-between-status-checks", "2",
-           "--slurm-init-seconds-before-status-checks", "2", "--default-resources", "slurm_partition=debug",
-           "mem_mb=1000", "runtime=20"]
+    cmd = [
+        SNAKEMAKE,
+        *targets,
+        "--executor",
+        "slurm",
+        "--jobs",
+        "8",
+        "--configfile",
+        str(cfg),
+        "--directory",
+        str(REPO),
+        "--slurm-status-command",
+        "squeue",
+        "--slurm-no-account",
+        "--keep-going",
+        "--latency-wait",
+        "30",
+        "--seconds-between-status-checks",
+        "2",
+        "--slurm-init-seconds-before-status-checks",
+        "2",
+        "--default-resources",
+        "slurm_partition=debug",
+        "mem_mb=1000",
+        "runtime=20",
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=900)
     assert p.returncode != 0
-    assert (res / "good" / "v4_r48" / "skeleton.json").is_file()      # the others finished
-    assert not (res / "bad" / "silhouettes" / "masks").exists()        # nothing half-written
+    assert (res / "good" / "v4_r48" / "skeleton.json").is_file()  # the others finished
+    assert not (res / "bad" / "silhouettes" / "masks").exists()  # nothing half-written
     log = (res / "logs" / "segment" / "bad.log").read_text()
     assert "view_02" in log and "image" in log
-    img.write_bytes(kept)                                              # the fix
+    img.write_bytes(kept)  # the fix
     q = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=900)
     out = q.stdout + q.stderr
     assert q.returncode == 0, out[-3000:]

@@ -7,7 +7,6 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-
 from conftest import WOLF_SPEC, run_cli
 
 
@@ -20,7 +19,7 @@ def bad(tmp_path, wolf):
 
 def _fails(args, *needles, out=None):
     rc, _, err = run_cli(*args)
-    lines = [l for l in err.strip().splitlines() if l.strip()]
+    lines = [line for line in err.strip().splitlines() if line.strip()]
     assert rc == 2, err
     assert len(lines) == 1, err
     for n in needles:

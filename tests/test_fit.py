@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
-
-from avatar_steps import body, evaluate, fit, hull, pipeline, reference, skeleton, slicing
 from conftest import POSES
+
+from avatar_steps import body, evaluate, freeform, hull, pipeline, reference, skeleton, slicing
 
 
 def test_fast_identity_matches_the_library():
@@ -54,8 +54,8 @@ def test_wolf_fit(views, bound_mm, wolf_views, wolf_mesh, wolf_truth):
     assert iou >= 0.97
     assert np.all((res.shape >= 0) & (res.shape <= 1))
     # The free-form refinement keeps the body inside the hull (within a voxel and a half).
-    d, _, origin, vs = fit.hull_distance(h.occupancy, h.grid.origin, h.grid.voxel_size)
-    assert np.percentile(fit.trilinear(d, V, origin, vs), 99) <= 1.5 * vs
+    d, _, origin, vs = freeform.hull_distance(h.occupancy, h.grid.origin, h.grid.voxel_size)
+    assert np.percentile(freeform.trilinear(d, V, origin, vs), 99) <= 1.5 * vs
 
 
 def test_freeform_does_not_undo_a_good_fit(wolf_views):
@@ -63,7 +63,7 @@ def test_freeform_does_not_undo_a_good_fit(wolf_views):
     cams, masks, _ = wolf_views
     h, al, info = _start(cams, masks)
     res, V0, F, _, iou0 = pipeline.fit_stage(cams, masks, info, None, None, freeform=0)
-    V = fit.refine_surface(V0, F, cams, masks, (h.occupancy, h.grid.origin, h.grid.voxel_size))
+    V = freeform.refine_surface(V0, F, cams, masks, (h.occupancy, h.grid.origin, h.grid.voxel_size))
     iou = np.mean([reference.silhouette_iou(a, m) for a, m in zip(reference.silhouettes(V, F, cams), masks)])
     assert iou > iou0 + 0.005
     assert np.abs(V - V0).max() < 0.03  # offsets of a few millimetres, no fold-over jumps
@@ -78,8 +78,9 @@ def test_fit_beats_the_paper_on_poses(name, pose_fits):
     ref = reference.make_reference()
     al = reference.align(ref, sk.joints, sk.height)
     paper = _avatar(ds.cameras, ds.masks, 128, al)
-    _, V, F, _, _ = pipeline.fit_stage(ds.cameras, ds.masks, pipeline.aligned_info(ref, al),
-                                  (h.occupancy, h.grid.origin, h.grid.voxel_size))
+    _, V, F, _, _ = pipeline.fit_stage(
+        ds.cameras, ds.masks, pipeline.aligned_info(ref, al), (h.occupancy, h.grid.origin, h.grid.voxel_size)
+    )
     e_paper = evaluate.surface_metrics(paper.vertices, al.faces, ds.body.vertices, ds.body.faces, n=30_000)
     e_fit = evaluate.surface_metrics(V, F, ds.body.vertices, ds.body.faces, n=30_000)
     assert e_fit["surface_mean_m"] <= 0.7 * e_paper["surface_mean_m"], (e_fit, e_paper)

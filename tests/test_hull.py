@@ -5,9 +5,9 @@ import pytest
 
 from avatar_steps import evaluate, hull
 from avatar_steps.cameras import Camera
+from avatar_steps.dataset import select_views
 from avatar_steps.hull import fill as hull_fill
 from avatar_steps.hull import octree as hull_octree
-from avatar_steps.dataset import select_views
 
 
 def _scores(cams, masks, mesh, resolution, **kw):
@@ -85,7 +85,7 @@ def test_hole_filling_closes_a_cavity():
     occ[1:8, 1:8, 1:8] = True
     occ[3:6, 3:6, 3:6] = False
     filled = hull.fill_holes(occ)
-    assert filled[4, 4, 4] and filled.sum() == 7 ** 3
+    assert filled[4, 4, 4] and filled.sum() == 7**3
     # A tunnel open to the outside stays open.
     occ[4, 4, :] = False
     assert not hull.fill_holes(occ)[4, 4, 4]
@@ -136,10 +136,12 @@ def _dense_centre_samples(cams, masks, grid):
 def test_octree_conservative_is_identical_to_the_footprint_sweep(wolf_views, grid_kind):
     """Voxel for voxel, on power-of-two and other grid shapes."""
     cams, masks, _ = wolf_views
-    grid = {"tight64": lambda: _tight_grid(cams, masks, 64),      # (49, 66, 21)
-            "tight100": lambda: _tight_grid(cams, masks, 100),    # (75, 102, 31)
-            "cube64": lambda: _cube_grid(64),
-            "cube_odd": lambda: _cube_grid(96, (77, 90, 65))}[grid_kind]()
+    grid = {
+        "tight64": lambda: _tight_grid(cams, masks, 64),  # (49, 66, 21)
+        "tight100": lambda: _tight_grid(cams, masks, 100),  # (75, 102, 31)
+        "cube64": lambda: _cube_grid(64),
+        "cube_odd": lambda: _cube_grid(96, (77, 90, 65)),
+    }[grid_kind]()
     ref = hull.carve_conservative(cams, masks, grid) >= len(cams)
     got = hull.carve_octree(cams, masks, grid, conservative=True)
     assert got.shape == grid.shape and got.dtype == bool
@@ -183,7 +185,7 @@ def test_octree_agrees_with_the_plane_sweep(wolf_views, resolution):
     diff = np.argwhere(got != sweep)
     if len(diff):
         _, uv = _dense_centre_samples(cams, masks, grid)
-        u = uv[:, :, diff[:, 0], diff[:, 1], diff[:, 2]]          # (views, 2, n)
+        u = uv[:, :, diff[:, 0], diff[:, 1], diff[:, 2]]  # (views, 2, n)
         tie = np.abs(u - np.floor(u) - 0.5) < 1e-6
         assert tie.any(axis=(0, 1)).all(), "a disagreement that is not a rounding tie"
 
@@ -274,10 +276,10 @@ def test_hole_filling_by_blocks_matches_plain_labelling(monkeypatch):
     # A hull with cavities punched into it, off-centre in a bigger box, by both paths.
     occ = np.zeros((150, 170, 160), bool)
     zz, yy, xx = np.ogrid[:150, :170, :160]
-    occ |= (zz - 70) ** 2 + (yy - 90) ** 2 + (xx - 60) ** 2 < 50 ** 2
-    occ[60:64, 80:83, 50:58] = False           # a cavity
-    occ[90, 100, 70] = False                   # a one-voxel cavity
-    occ[68:72, 88:92, 0:60] = False            # a tunnel to the border: stays open
+    occ |= (zz - 70) ** 2 + (yy - 90) ** 2 + (xx - 60) ** 2 < 50**2
+    occ[60:64, 80:83, 50:58] = False  # a cavity
+    occ[90, 100, 70] = False  # a one-voxel cavity
+    occ[68:72, 88:92, 0:60] = False  # a tunnel to the border: stays open
     want = plain(occ)
     assert want[62, 81, 55] and want[90, 100, 70] and not want[70, 90, 30]
     for direct in (hull_fill._FILL_DIRECT, 0):
@@ -300,8 +302,13 @@ def test_octree_on_random_cameras_and_shapes():
         for v in range(int(rng.integers(1, 6))):
             w, h = int(rng.integers(40, 120)), int(rng.integers(40, 120))
             f = rng.uniform(40, 150)
-            K = np.array([[f, rng.uniform(-5, 5), rng.uniform(0, w - 1)], [0, f * rng.uniform(0.8, 1.2), rng.uniform(0, h - 1)],
-                          [0, 0, 1.0]])
+            K = np.array(
+                [
+                    [f, rng.uniform(-5, 5), rng.uniform(0, w - 1)],
+                    [0, f * rng.uniform(0.8, 1.2), rng.uniform(0, h - 1)],
+                    [0, 0, 1.0],
+                ]
+            )
             Rm = Rotation.from_rotvec(rng.normal(size=3) * rng.uniform(0, np.pi)).as_matrix()
             dist = rng.uniform(1.2, 4.0)
             t = np.array([0, 0, dist]) - Rm @ rng.normal(0, 0.05, 3)
@@ -335,7 +342,7 @@ def test_foreground_box_holds_every_foreground_pixel():
         for _ in range(20):
             m = np.zeros((50, width), np.uint8)
             x0, y0 = rng.integers(0, width - 1), rng.integers(0, 49)
-            m[y0:rng.integers(y0 + 1, 51), x0:rng.integers(x0 + 1, width + 1)] = rng.random() < 0.5 or 1
+            m[y0 : rng.integers(y0 + 1, 51), x0 : rng.integers(x0 + 1, width + 1)] = rng.random() < 0.5 or 1
             m[rng.integers(0, 50), rng.integers(0, width)] = 1
             x, y, w, h = hull_octree._foreground_box(m)
             tx, ty, tw, th = cv2.boundingRect(m)
@@ -354,8 +361,13 @@ def test_octree_projections_are_the_cameras(wolf_views):
     cams, _, _ = wolf_views
     rng = np.random.default_rng(11)
     for k in range(40):
-        K = np.array([[rng.uniform(200, 2000), rng.uniform(-1, 1), rng.uniform(0, 1000)],
-                      [0.0, rng.uniform(200, 2000), rng.uniform(0, 1000)], [0.0, 0.0, 1.0]])
+        K = np.array(
+            [
+                [rng.uniform(200, 2000), rng.uniform(-1, 1), rng.uniform(0, 1000)],
+                [0.0, rng.uniform(200, 2000), rng.uniform(0, 1000)],
+                [0.0, 0.0, 1.0],
+            ]
+        )
         cams = cams + [Camera(f"r{k}", 256, 512, K, Rotation.random(random_state=k).as_matrix(), rng.normal(size=3))]
     P = hull_octree._view_constants(cams, np.zeros(3), np.ones(3))[0]
     assert all(np.array_equal(p, c.P) for p, c in zip(P, cams))
@@ -366,9 +378,9 @@ def test_octree_with_silhouettes_at_the_frame(wolf_views):
     others inside it (the mask read in place): still exactly the voxel test everywhere."""
     cams, masks, _ = wolf_views
     masks = [m.copy() for m in masks]
-    masks[0][200:260, :6] = True           # the left edge
-    masks[1][-4:, 100:140] = True          # the bottom edge
-    masks[2][:3, :] = True                 # the whole top row band
+    masks[0][200:260, :6] = True  # the left edge
+    masks[1][-4:, 100:140] = True  # the bottom edge
+    masks[2][:3, :] = True  # the whole top row band
     grid = _cube_grid(96)
     dense, _ = _dense_centre_samples(cams, masks, grid)
     got = hull.carve_octree(cams, masks, grid)

@@ -60,7 +60,7 @@ def test_no_import_cycles(graph):
         state[m] = 1
         for n in sorted(graph[m]):
             if state.get(n) == 1:
-                cycles.append(stack[stack.index(n):] + [n])
+                cycles.append(stack[stack.index(n) :] + [n])
             elif n not in state:
                 visit(n, stack + [n])
         state[m] = 2
@@ -92,7 +92,10 @@ def test_no_document_outside_the_repository():
     bad = []
     for f in files:
         p = REPO / f
-        if p.suffix not in (".py", ".md", ".smk", ".yaml", ".yml", ".rst", ".txt", ".toml", ".sh", "") or not p.is_file():
+        if (
+            p.suffix not in (".py", ".md", ".smk", ".yaml", ".yml", ".rst", ".txt", ".toml", ".sh", "")
+            or not p.is_file()
+        ):
             continue
         text = p.read_text(errors="replace")
         if f != "tests/test_layout.py" and ("CONVENTIONS.md" in text or "../shared" in text):

@@ -1,27 +1,27 @@
 """The paper's 2D mapping on its own, the unprojection, and the reshaped avatar on the synthetic sets."""
 
-
 import numpy as np
 import pytest
+from conftest import POSES
 
 from avatar_steps import body, divide, evaluate, hull, mapping, reference
 from avatar_steps.cameras import Camera
-from conftest import POSES
 
 
 def _rect(h, w, r0, r1, c0, c1):
     m = np.zeros((h, w), bool)
-    m[r0:r1 + 1, c0:c1 + 1] = True
+    m[r0 : r1 + 1, c0 : c1 + 1] = True
     return m
 
 
 def test_rectangle_scaled_anisotropically():
-    ref = mapping.part_extent(_rect(100, 100, 10, 29, 20, 39))      # 20 rows x 20 cols
-    sub = mapping.part_extent(_rect(100, 100, 40, 99, 5, 14))       # 60 rows x 10 cols
+    ref = mapping.part_extent(_rect(100, 100, 10, 29, 20, 39))  # 20 rows x 20 cols
+    sub = mapping.part_extent(_rect(100, 100, 40, 99, 5, 14))  # 60 rows x 10 cols
     # Part limits (outer pixel edges) onto part limits, exactly.
     corners = np.array([[19.5, 9.5], [39.5, 9.5], [19.5, 29.5], [39.5, 29.5]])
-    np.testing.assert_allclose(mapping.map_points(corners, ref, sub),
-                               [[4.5, 39.5], [14.5, 39.5], [4.5, 99.5], [14.5, 99.5]], atol=1e-12)
+    np.testing.assert_allclose(
+        mapping.map_points(corners, ref, sub), [[4.5, 39.5], [14.5, 39.5], [4.5, 99.5], [14.5, 99.5]], atol=1e-12
+    )
     # The middle onto the middle; scales 3 in v and 0.5 in u.
     np.testing.assert_allclose(mapping.map_points(np.array([[29.5, 19.5]]), ref, sub), [[9.5, 69.5]], atol=1e-12)
 
@@ -31,8 +31,8 @@ def test_trapezoid_rows_map_onto_rows():
     ref = np.zeros((h, w), bool)
     sub = np.zeros((h, w), bool)
     for r in range(10, 50):
-        ref[r, 30 - (r - 10) // 4: 50 + (r - 10) // 4] = True   # widening downwards
-        sub[r, 20: 40 + (r - 10) // 2] = True                   # right side slanted
+        ref[r, 30 - (r - 10) // 4 : 50 + (r - 10) // 4] = True  # widening downwards
+        sub[r, 20 : 40 + (r - 10) // 2] = True  # right side slanted
     e_r, e_s = mapping.part_extent(ref), mapping.part_extent(sub)
     for r in (10, 25, 49):
         lo, hi = np.nonzero(ref[r])[0][[0, -1]]
@@ -79,8 +79,18 @@ def _avatar(cams, masks, hull_res, aligned):
     sub = divide.subject_part_maps(cams, masks, hv, hf, divide.label_points(hv, aligned.vertices, aligned.parts))
     views = reference.render_views(aligned.vertices, aligned.faces, aligned.parts, cams)
     rigid = [body.PARTS.index(p) for p in body.RIGID_PARTS]
-    return mapping.reshape_paper(aligned.vertices, aligned.faces, cams, [v.part for v in views],
-                                 [v.depth for v in views], sub, len(body.PARTS), 10, rigid, aligned.parts)
+    return mapping.reshape_paper(
+        aligned.vertices,
+        aligned.faces,
+        cams,
+        [v.part for v in views],
+        [v.depth for v in views],
+        sub,
+        len(body.PARTS),
+        10,
+        rigid,
+        aligned.parts,
+    )
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ def _random_blob(rng, shape=(64, 96)):
     v = -(xx - cx) * np.sin(th) + (yy - cy) * np.cos(th)
     m = (u / a) ** 2 + (v / b) ** 2 <= 1
     r0, c0 = int(cy), int(cx)
-    m[r0:r0 + rng.integers(1, 6), c0:c0 + rng.integers(1, 8)] = rng.random() < 0.5
+    m[r0 : r0 + rng.integers(1, 6), c0 : c0 + rng.integers(1, 8)] = rng.random() < 0.5
     return m
 
 
@@ -57,7 +57,7 @@ def test_many_blobs_at_once():
     masks = []
     for k in range(4):
         m = np.zeros_like(lab, bool)
-        m[:, 50 * k:50 * k + 50] = _random_blob(rng, (80, 50))
+        m[:, 50 * k : 50 * k + 50] = _random_blob(rng, (80, 50))
         lab[m] = k + 1
         masks.append(m)
     fast = moments.label_moments(lab, 4)
@@ -69,7 +69,7 @@ def test_many_blobs_at_once():
 
 def test_circle_and_segment_invariants():
     yy, xx = np.indices((101, 101))
-    disc = (xx - 50) ** 2 + (yy - 50) ** 2 <= 30 ** 2
+    disc = (xx - 50) ** 2 + (yy - 50) ** 2 <= 30**2
     d = moments.blob_moments(disc)
     assert d.eccentricity < 0.02 and abs(d.alpha - 30) < 0.5 and abs(d.beta - 30) < 0.5
     bar = np.zeros((20, 101), bool)

@@ -4,11 +4,11 @@ import json
 
 import numpy as np
 import pytest
+from conftest import POSES
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from avatar_steps import body, hull, reference, skeleton, slicing
-from conftest import POSES
 
 
 @pytest.fixture(scope="module")
@@ -51,11 +51,12 @@ def test_pose_specs_aligned(name, pose_fits, neutral):
 def test_posing_with_true_joints(name, pose_fits, wolf_views, wolf):
     """The reference at the subject's phenotype, posed by the subject's true joints, covers it."""
     import yaml
-
     from conftest import REPO
 
     spec = yaml.safe_load((REPO / "datasets_synthetic" / f"{name}.yaml").read_text())
-    shape = [spec["subject"]["shape"].get(k, 0.5) for k in ("gender", "age", "muscle", "weight", "height", "proportions")]
+    shape = [
+        spec["subject"]["shape"].get(k, 0.5) for k in ("gender", "age", "muscle", "weight", "height", "proportions")
+    ]
     if name == "wolf":
         cams, _, truth_masks = wolf_views
         joints = json.loads((wolf / "gt" / "joints.json").read_text())["joints"]

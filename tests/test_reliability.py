@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import REPO, WOLF_SPEC, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from avatar_steps import io, moments
 from avatar_steps.dataset import Dataset
 from avatar_steps.errors import InputError
-from conftest import REPO, WOLF_SPEC, run_cli
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 
@@ -60,16 +60,29 @@ def test_two_runs_are_identical(wolf, tmp_path):
 def test_killed_sweep_resumes_to_the_same_results(tmp_path):
     def config(name):
         cfg = tmp_path / f"{name}.yaml"
-        cfg.write_text(yaml.safe_dump({"datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}], "views": [4, 8],
-                                       "resolutions": [48], "results": str(tmp_path / name)}))
+        cfg.write_text(
+            yaml.safe_dump(
+                {
+                    "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
+                    "views": [4, 8],
+                    "resolutions": [48],
+                    "results": str(tmp_path / name),
+                }
+            )
+        )
         return cfg
 
     base = [SNAKEMAKE, "--cores", "2", "--directory", str(REPO)]
     whole = subprocess.run(base + ["--configfile", str(config("whole"))], capture_output=True, text=True, cwd=REPO)
     assert whole.returncode == 0, whole.stdout[-2000:]
     cfg = config("killed")
-    p = subprocess.Popen(base + ["--configfile", str(cfg)], cwd=REPO, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, start_new_session=True)
+    p = subprocess.Popen(
+        base + ["--configfile", str(cfg)],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     hull = tmp_path / "killed" / "wolf" / "v4_r48" / "hull.npz"
     t0 = time.time()
     while not hull.exists() and time.time() - t0 < 120:
@@ -81,8 +94,9 @@ def test_killed_sweep_resumes_to_the_same_results(tmp_path):
     # A killed Snakemake leaves its lock: unlock, then rerun what was incomplete (README).
     unlock = subprocess.run(base + ["--configfile", str(cfg), "--unlock"], capture_output=True, text=True, cwd=REPO)
     assert unlock.returncode == 0, unlock.stdout[-2000:]
-    again = subprocess.run(base + ["--configfile", str(cfg), "--rerun-incomplete"], capture_output=True, text=True,
-                           cwd=REPO)
+    again = subprocess.run(
+        base + ["--configfile", str(cfg), "--rerun-incomplete"], capture_output=True, text=True, cwd=REPO
+    )
     assert again.returncode == 0, again.stdout[-2000:]
     for run in ("v4_r48", "v8_r48"):
         a = _run_files(tmp_path / "whole" / "wolf" / run)
@@ -100,15 +114,19 @@ def test_killed_sweep_resumes_to_the_same_results(tmp_path):
 # ---------------------------------------------------------------- fuzzing the parsers
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers(-10, 10**6) | st.floats(allow_nan=True) | st.text(max_size=8),
-    lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=6), c, max_size=4), max_leaves=20)
-camera_like = st.fixed_dictionaries({
-    "id": st.one_of(st.text(max_size=6), st.integers()),
-    "width": st.one_of(st.integers(-5, 5000), st.floats(), st.text(max_size=3)),
-    "height": st.integers(-5, 5000),
-    "K": st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4), max_size=4),
-    "R": st.lists(st.lists(st.floats(-2, 2), min_size=3, max_size=3), min_size=3, max_size=3),
-    "t": st.lists(st.floats(allow_nan=True), max_size=4),
-})
+    lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=6), c, max_size=4),
+    max_leaves=20,
+)
+camera_like = st.fixed_dictionaries(
+    {
+        "id": st.one_of(st.text(max_size=6), st.integers()),
+        "width": st.one_of(st.integers(-5, 5000), st.floats(), st.text(max_size=3)),
+        "height": st.integers(-5, 5000),
+        "K": st.lists(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=4), max_size=4),
+        "R": st.lists(st.lists(st.floats(-2, 2), min_size=3, max_size=3), min_size=3, max_size=3),
+        "t": st.lists(st.floats(allow_nan=True), max_size=4),
+    }
+)
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -126,8 +144,7 @@ def test_cameras_json_never_crashes(tmp_path, data):
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.one_of(json_values, st.fixed_dictionaries({"name": json_values, "views": json_values})),
-       st.booleans())
+@given(st.one_of(json_values, st.fixed_dictionaries({"name": json_values, "views": json_values})), st.booleans())
 def test_dataset_yaml_never_crashes(tmp_path, data, broken):
     d = tmp_path / "ds"
     d.mkdir(exist_ok=True)

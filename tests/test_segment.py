@@ -17,8 +17,8 @@ def test_shading_tolerated_more_than_colour():
     """A darker patch of the same colour (a shadow) is background; a new colour is subject."""
     plate = np.full((64, 64, 3), (120, 130, 125), np.uint8)
     img = plate.copy()
-    img[5:25, 5:25] = (96, 104, 100)        # 20% darker: shading
-    img[35:60, 35:60] = (150, 40, 40)       # red cloth
+    img[5:25, 5:25] = (96, 104, 100)  # 20% darker: shading
+    img[35:60, 35:60] = (150, 40, 40)  # red cloth
     m = segment(img, plate, SegmentParams())
     assert m[40:55, 40:55].all()
     assert not m[5:25, 5:25].any()

@@ -66,8 +66,9 @@ def test_tracking_marks_crotch_and_armpits(wolf_views):
     cams, masks, _ = wolf_views
     h = hull.visual_hull(cams, masks, 128)
     sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)
-    splits = sorted({round(float(sl.centroid[b, 1]), 2) for b in range(len(sl))
-                     if "split" in sl.events[b] and sl.area[b] > 0.005})
+    splits = sorted(
+        {round(float(sl.centroid[b, 1]), 2) for b in range(len(sl)) if "split" in sl.events[b] and sl.area[b] > 0.005}
+    )
     # The torso splits into the legs at the crotch (~0.74 m) and from the arms at the armpits (~1.18 m).
     assert any(0.65 < y < 0.85 for y in splits), splits
     assert any(1.05 < y < 1.25 for y in splits), splits
@@ -151,5 +152,14 @@ def test_refusal_keeps_slices_json(tmp_path, wolf_hull):
     assert "hull.npz" in line and "skeleton.arms" in line and "slices.json" in line
     assert not (run / "skeleton.json").exists()
     blobs = json.loads((run / "slices.json").read_text())["blobs"]
-    assert len(blobs) > 50 and {"axis", "area", "centroid", "orientation", "alpha", "beta",
-                                "eccentricity", "track", "discontinuity"} <= set(blobs[0])
+    assert len(blobs) > 50 and {
+        "axis",
+        "area",
+        "centroid",
+        "orientation",
+        "alpha",
+        "beta",
+        "eccentricity",
+        "track",
+        "discontinuity",
+    } <= set(blobs[0])

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import REPO, WOLF_SPEC
 
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
@@ -17,16 +16,27 @@ def _wolf_config(tmp_path, resolutions, **extra):
     """A config file for the wolf spec at 4 (and 8) views; returns (config path, results folder)."""
     cfg = tmp_path / "config.yaml"
     res = tmp_path / "results"
-    cfg.write_text(yaml.safe_dump({
-        "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
-        "views": extra.pop("views", [4, 8]), "resolutions": resolutions, "results": str(res), **extra,
-    }))
+    cfg.write_text(
+        yaml.safe_dump(
+            {
+                "datasets": [{"name": "wolf", "spec": str(WOLF_SPEC)}],
+                "views": extra.pop("views", [4, 8]),
+                "resolutions": resolutions,
+                "results": str(res),
+                **extra,
+            }
+        )
+    )
     return cfg, res
 
 
 def _snakemake(cfg, *extra):
-    return subprocess.run([SNAKEMAKE, "--cores", "2", "--configfile", str(cfg), "--directory", str(REPO), *extra],
-                          capture_output=True, text=True, cwd=REPO)
+    return subprocess.run(
+        [SNAKEMAKE, "--cores", "2", "--configfile", str(cfg), "--directory", str(REPO), *extra],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
 
 
 @pytest.mark.slow

@@ -35,8 +35,18 @@ from avatar_steps.hull.octree import carve_octree
 from avatar_steps.hull.sweep import carve_conservative, carve_cpu
 
 __all__ = [
-    "Grid", "Hull", "carve_conservative", "carve_cpu", "carve_gl", "carve_octree", "fill_holes",
-    "hull_mesh", "make_grid", "plane_matrix", "silhouette_box", "visual_hull",
+    "Grid",
+    "Hull",
+    "carve_conservative",
+    "carve_cpu",
+    "carve_gl",
+    "carve_octree",
+    "fill_holes",
+    "hull_mesh",
+    "make_grid",
+    "plane_matrix",
+    "silhouette_box",
+    "visual_hull",
 ]
 
 
@@ -89,8 +99,10 @@ def visual_hull(
             x0, y0, x1, y1 = mask_bounds(m)
             du, dv = max(x1 - x0, 1), max(y1 - y0, 1)
             if z[0] <= 0 or not (x0 - du <= uv[0, 0] <= x1 + du and y0 - dv <= uv[0, 1] <= y1 + dv):
-                raise ValueError(f"view {c.id}: the subject seen by the other views is not in front of this camera, "
-                                 "where its silhouette is (a wrong rotation or translation?)")
+                raise ValueError(
+                    f"view {c.id}: the subject seen by the other views is not in front of this camera, "
+                    "where its silhouette is (a wrong rotation or translation?)"
+                )
         grid = make_grid(lo, hi, resolution)
     count = None
     if backend == "octree":

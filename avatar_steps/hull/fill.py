@@ -78,12 +78,12 @@ def _cavities_by_blocks(occ: np.ndarray, b: int = 4):
     words = p.view(np.uint32).reshape(nb[0], b, nb[1], b, nb[2])  # b = 4 voxels along z per word
     any_b = np.bitwise_or.reduce(np.bitwise_or.reduce(words, axis=3), axis=1) != 0
     all_b = np.bitwise_and.reduce(np.bitwise_and.reduce(words, axis=3), axis=1) == 0x01010101
-    lab_e, n_e = label(~any_b)                     # empty blocks, on the block grid
-    mi = np.flatnonzero(any_b & ~all_b)            # mixed blocks
+    lab_e, n_e = label(~any_b)  # empty blocks, on the block grid
+    mi = np.flatnonzero(any_b & ~all_b)  # mixed blocks
     m = len(mi)
     bi, bj, bk = np.unravel_index(mi, tuple(nb))
     st = np.zeros((3, 3, 3, 3), bool)
-    st[1] = generate_binary_structure(3, 1)        # connected within a block only
+    st[1] = generate_binary_structure(3, 1)  # connected within a block only
     loc, n_l = label(~p.reshape(nb[0], b, nb[1], b, nb[2], b)[bi, :, bj, :, bk, :], structure=st)  # (m, b, b, b)
     # Nodes: 0 outside, 1..n_l the pieces of mixed blocks, n_l + 1.. the empty-block components.
     lab_e_flat = lab_e.ravel()

@@ -11,7 +11,6 @@ from avatar_steps.cameras import Camera
 from avatar_steps.hull.grid import Grid, undistorted
 from avatar_steps.render import context
 
-
 # ---------------------------------------------------------------- GPU backend
 _GL_VS = """
 #version 330
@@ -96,7 +95,9 @@ def carve_gl(cameras: list[Camera], masks: list[np.ndarray], grid: Grid) -> np.n
     import moderngl
 
     for cam, m in zip(cameras, masks):
-        mt = ctx.texture((cam.width, cam.height), 1, (np.ascontiguousarray(m, np.uint8) * 255).tobytes(), dtype="f1", alignment=1)
+        mt = ctx.texture(
+            (cam.width, cam.height), 1, (np.ascontiguousarray(m, np.uint8) * 255).tobytes(), dtype="f1", alignment=1
+        )
         mt.filter = (moderngl.NEAREST, moderngl.NEAREST)
         mt.use(0)
         prog["mask"].value = 0

@@ -39,7 +39,9 @@ class Hull:
 
 
 # ---------------------------------------------------------------- the box
-def silhouette_box(cameras: list[Camera], masks: list[np.ndarray], margin_px: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def silhouette_box(
+    cameras: list[Camera], masks: list[np.ndarray], margin_px: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Bounding box (lo, hi) of the intersection of the silhouettes' frustums.
 
     Each view contributes the four half-spaces through its centre and the edges
@@ -58,7 +60,13 @@ def silhouette_box(cameras: list[Camera], masks: list[np.ndarray], margin_px: fl
         v0, v1 = y0 - 0.5 - margin_px, y1 + 0.5 + margin_px
         P = cam.P
         # u >= u0  <=>  (P0 - u0 P2) . X >= 0 (for points in front); linprog wants A x <= b.
-        for row in (P[0] - u0 * P[2], u1 * P[2] - P[0], P[1] - v0 * P[2], v1 * P[2] - P[1], P[2] - 0.05 * np.array([0, 0, 0, 1.0])):
+        for row in (
+            P[0] - u0 * P[2],
+            u1 * P[2] - P[0],
+            P[1] - v0 * P[2],
+            v1 * P[2] - P[1],
+            P[2] - 0.05 * np.array([0, 0, 0, 1.0]),
+        ):
             A.append(-row[:3])
             b.append(row[3])
     A, b = np.array(A), np.array(b)
@@ -99,12 +107,7 @@ def plane_matrix(grid: Grid, j: int) -> np.ndarray:
     vs = grid.voxel_size
     o = grid.origin
     y = o[1] + (j + 0.5) * vs
-    return np.array([
-        [0.0, vs, o[0] + 0.5 * vs],
-        [0.0, 0.0, y],
-        [vs, 0.0, o[2] + 0.5 * vs],
-        [0.0, 0.0, 1.0],
-    ])
+    return np.array([[0.0, vs, o[0] + 0.5 * vs], [0.0, 0.0, y], [vs, 0.0, o[2] + 0.5 * vs], [0.0, 0.0, 1.0]])
 
 
 def undistorted(cameras, masks):

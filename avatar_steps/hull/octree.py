@@ -200,11 +200,11 @@ def _radius_constants(K, R, t, origin, size):
     within 1 mm of (or reaches behind) gets infinite radii: it classifies nothing.
     """
     corners = origin + np.asarray(size, np.float64) * _CUBE_CORNERS
-    xc = corners @ R.transpose(0, 2, 1) + t[:, None]                         # (V, 8, 3)
+    xc = corners @ R.transpose(0, 2, 1) + t[:, None]  # (V, 8, 3)
     z = xc[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):
-        ab = xc[..., :2] / z[..., None]                                      # (V, 8, 2)
-    ext = np.stack([ab.min(axis=1), ab.max(axis=1)], axis=1)                 # (V, 2 ends, 2 axes)
+        ab = xc[..., :2] / z[..., None]  # (V, 8, 2)
+    ext = np.stack([ab.min(axis=1), ab.max(axis=1)], axis=1)  # (V, 2 ends, 2 axes)
     # |R[axis] - a R[2]|_1 at both ends of a's range, the larger one.
     norms = np.abs(R[:, None, :2, :] - ext[..., None] * R[:, None, None, 2, :]).sum(axis=3).max(axis=1)  # (V, 2)
     ku = np.abs(K[:, 0, 0]) * norms[:, 0] + np.abs(K[:, 0, 1]) * norms[:, 1]
@@ -266,7 +266,9 @@ class _SilhouetteTables:
         # Where the ring lies in the image it is the mask's own (background: the box holds all
         # the foreground): the table is the integral of that window and the samples read the
         # mask. A box at the image's edge is copied with a ring of zeros.
-        inside = [x >= 1 and y >= 1 and x + w < m.shape[1] and y + h < m.shape[0] for m, (x, y, w, h) in zip(m8s, rects)]
+        inside = [
+            x >= 1 and y >= 1 and x + w < m.shape[1] and y + h < m.shape[0] for m, (x, y, w, h) in zip(m8s, rects)
+        ]
         rows_s, ns = [], 0
         for _, _, bw, bh in rects:
             rows_s.append(-(-ns // (bw + 3)))  # first row of the table, in rows of its width
@@ -280,25 +282,26 @@ class _SilhouetteTables:
         try:
             for m, (x, y, w, h), rs, ins in zip(m8s, rects, rows_s, inside):
                 if ins:
-                    ringed = m[y - 1:y + h + 1, x - 1:x + w + 1]
+                    ringed = m[y - 1 : y + h + 1, x - 1 : x + w + 1]
                     self.crops.append(m.reshape(-1))
                     self.stride.append(m.shape[1])
                     s_off.append((0.5, 0.5))
                 else:
-                    ringed = stack[at:at + (w + 2) * (h + 2)].reshape(h + 2, w + 2)
-                    cv2.copyMakeBorder(m[y:y + h, x:x + w], 1, 1, 1, 1, cv2.BORDER_CONSTANT, dst=ringed, value=0)
+                    ringed = stack[at : at + (w + 2) * (h + 2)].reshape(h + 2, w + 2)
+                    cv2.copyMakeBorder(m[y : y + h, x : x + w], 1, 1, 1, 1, cv2.BORDER_CONSTANT, dst=ringed, value=0)
                     self.crops.append(stack[at:])
                     self.stride.append(w + 2)
                     s_off.append((1.5 - x, 1.5 - y))
                     at += ringed.size
-                cv2.integral(ringed, self.sat[rs * (w + 3):(rs + h + 3) * (w + 3)].reshape(h + 3, w + 3),
-                             sdepth=cv2.CV_32S)
+                cv2.integral(
+                    ringed, self.sat[rs * (w + 3) : (rs + h + 3) * (w + 3)].reshape(h + 3, w + 3), sdepth=cv2.CV_32S
+                )
         finally:
             cv2.setNumThreads(saved)
-        self.itype = np.int32 if max(ns, max(m.size for m in m8s)) < 2 ** 31 else np.int64  # indices
+        self.itype = np.int32 if max(ns, max(m.size for m in m8s)) < 2**31 else np.int64  # indices
         # Per view: its table as a flat view from its first row, its row length, and where the
         # windows end (the ring's last column and row).
-        self.sats = [self.sat[rs * (bw + 3):] for (_, _, bw, _), rs in zip(rects, rows_s)]
+        self.sats = [self.sat[rs * (bw + 3) :] for (_, _, bw, _), rs in zip(rects, rows_s)]
         self.sat_stride = [bw + 3 for _, _, bw, _ in rects]
         self.last = [(float(bw + 1), float(bh + 1)) for _, _, bw, bh in rects]
         # Image pixel (u, v) + fold = ringed crop coordinate + 0.5: pixel centres at integers,
@@ -375,8 +378,8 @@ class _FootprintTest:
         i, j, k = ijk
         f = i * self.nz1 + k
         f4 = f[None, :] + np.array([0, self.nz1, 1, self.nz1 + 1])[:, None]  # (4, m): corners in x and z
-        b = self.base[v][:, f4]                                                 # (3, 4, m)
-        y = self.yterm[v][:, j[None, :] + np.array([[0], [1]])]                 # (3, 2, m)
+        b = self.base[v][:, f4]  # (3, 4, m)
+        y = self.yterm[v][:, j[None, :] + np.array([[0], [1]])]  # (3, 2, m)
         h = (b[:, :, None, :] + y[:, None, :, :]).reshape(3, 8, -1)
         with np.errstate(divide="ignore", invalid="ignore"):
             u = h[0] / h[2]

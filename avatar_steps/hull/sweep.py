@@ -82,10 +82,10 @@ def _sweep_planes(planes, H, m8, count) -> None:
                 if bw == 0:
                     break
                 if (bx, by, bw, bh) != (0, 0, w, h):
-                    count[r0:r0 + h, j, c0:c0 + w] = acc
-                    acc = acc[by:by + bh, bx:bx + bw].copy()
+                    count[r0 : r0 + h, j, c0 : c0 + w] = acc
+                    acc = acc[by : by + bh, bx : bx + bw].copy()
                     r0, c0, h, w = r0 + by, c0 + bx, bh, bw
-        count[r0:r0 + h, j, c0:c0 + w] = acc
+        count[r0 : r0 + h, j, c0 : c0 + w] = acc
 
 
 def sat(mask: np.ndarray) -> np.ndarray:
@@ -144,7 +144,9 @@ def footprint_hits(S, umin, umax, vmin, vmax, W, H) -> np.ndarray:
     with np.errstate(invalid="ignore"):
         bad = np.isnan(umin + umax + vmin + vmax)
     if bad.any():
-        umin, umax, vmin, vmax = (np.where(bad, x, a) for x, a in ((-np.inf, umin), (np.inf, umax), (-np.inf, vmin), (np.inf, vmax)))
+        umin, umax, vmin, vmax = (
+            np.where(bad, x, a) for x, a in ((-np.inf, umin), (np.inf, umax), (-np.inf, vmin), (np.inf, vmax))
+        )
     c0 = np.clip(np.floor(umin + 0.5), 0, W).astype(np.int64)
     c1 = np.clip(np.floor(umax + 0.5) + 1, 0, W).astype(np.int64)
     r0 = np.clip(np.floor(vmin + 0.5), 0, H).astype(np.int64)
@@ -154,6 +156,7 @@ def footprint_hits(S, umin, umax, vmin, vmax, W, H) -> np.ndarray:
 
 def _cell_range(u, v):
     """Per-cell min/max over the four corners of each (nx, nz) cell of a corner layer."""
+
     def mn(a):
         return np.minimum(np.minimum(a[:-1, :-1], a[1:, :-1]), np.minimum(a[:-1, 1:], a[1:, 1:]))
 

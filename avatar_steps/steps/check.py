@@ -35,10 +35,18 @@ def add_parser(sub) -> None:
     p.add_argument("dataset")
     p.add_argument("--views", type=int, default=None, help="check K views taken evenly (default: all)")
     p.add_argument("--out", default=None, help="write the verdict, reasons and per-view numbers as JSON")
-    p.add_argument("--resolution", type=int, default=check.CHECK_RESOLUTION,
-                   help="voxels of the check's hulls along the longest side")
-    p.add_argument("--margin", type=int, default=0, help="grow the silhouettes by N pixels before carving, as the "
-                   "hull stage does for a rough calibration")
+    p.add_argument(
+        "--resolution",
+        type=int,
+        default=check.CHECK_RESOLUTION,
+        help="voxels of the check's hulls along the longest side",
+    )
+    p.add_argument(
+        "--margin",
+        type=int,
+        default=0,
+        help="grow the silhouettes by N pixels before carving, as the hull stage does for a rough calibration",
+    )
     p.add_argument("--threshold", type=float, default=None, help="segmentation threshold (Lab units)")
     p.add_argument("--no-fail", action="store_true", help="exit 0 even when the set is unusable (workflows)")
     p.set_defaults(func=cmd_check)

@@ -46,8 +46,9 @@ def cmd_export(args) -> None:
     missing = [j for j in export.JOINT_ORDER if j not in joints]
     require(not missing, run / rf.ALIGNED_INFO, f"joints.{missing[0] if missing else ''}", "present")
     ref = reference_of(start)
-    require(ref is None or len(ref.vertices) == len(V), run / rf.AVATAR, "vertices",
-            "the aligned reference's vertex count")
+    require(
+        ref is None or len(ref.vertices) == len(V), run / rf.AVATAR, "vertices", "the aligned reference's vertex count"
+    )
     av = skinned_avatar(V, F, C, joints, ref)
     require(av is not None, run / rf.AVATAR, "vertices", "as many vertices as the reference body")
     export.write_glb(run / rf.GLB, av)
@@ -78,8 +79,14 @@ def cmd_animate(args) -> None:
         imgs.append([r.render(k, ambient=0.7).rgb for k in cams])
         r.release()
     with io.atomic_path(args.out) as tmp:
-        figures.side_by_side([imgs[0][0], imgs[0][1]], [imgs[1][0], imgs[1][1]], ["front", "side"], tmp,
-                             title="avatar.glb at rest and re-posed", rows=("rest", "re-posed"))
+        figures.side_by_side(
+            [imgs[0][0], imgs[0][1]],
+            [imgs[1][0], imgs[1][1]],
+            ["front", "side"],
+            tmp,
+            title="avatar.glb at rest and re-posed",
+            rows=("rest", "re-posed"),
+        )
     moved = np.linalg.norm(posed - av.vertices, axis=1)
     info(f"animated {path}: vertices moved up to {moved.max():.2f} m; {args.out}")
 

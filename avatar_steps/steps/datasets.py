@@ -35,9 +35,15 @@ def cmd_segment(args) -> None:
     elapsed = time.perf_counter() - t
     out = Path(args.out)
     rf.write_masks(out / rf.MASKS, views, masks)
-    io.write_json(out / rf.SEGMENT_INFO, {"dataset": str(ds.root), "timings_s": {"segment": elapsed},
-                                          "views": [v.id for v in views],
-                                          "foreground_px": {v.id: int(m.sum()) for v, m in zip(views, masks)}})
+    io.write_json(
+        out / rf.SEGMENT_INFO,
+        {
+            "dataset": str(ds.root),
+            "timings_s": {"segment": elapsed},
+            "views": [v.id for v in views],
+            "foreground_px": {v.id: int(m.sum()) for v, m in zip(views, masks)},
+        },
+    )
     info(f"segmented {len(views)} views of {ds.name} in {elapsed:.2f} s")
 
 
@@ -63,7 +69,9 @@ def cmd_calibrate(args) -> None:
     if "focal_px" in cal:
         msg += f", focal {cal['focal_px']:.1f} px ({cal['focal_source']})"
     if "error" in cal:
-        msg += f"; against the truth: reprojection {cal['error'].get('reprojection_px_rms_mean', float('nan')):.1f} px rms"
+        msg += (
+            f"; against the truth: reprojection {cal['error'].get('reprojection_px_rms_mean', float('nan')):.1f} px rms"
+        )
     info(msg)
 
 
@@ -71,8 +79,11 @@ def add_parser(sub) -> None:
     p = sub.add_parser("render", help="render a synthetic dataset from a spec")
     p.add_argument("spec")
     p.add_argument("out")
-    p.add_argument("--heldout", action="store_true",
-                   help="render the views halfway between the spec's own (views no reconstruction sees)")
+    p.add_argument(
+        "--heldout",
+        action="store_true",
+        help="render the views halfway between the spec's own (views no reconstruction sees)",
+    )
     p.add_argument("--member", type=int, default=None, help="the subject of a population spec")
     p.set_defaults(func=cmd_render)
 

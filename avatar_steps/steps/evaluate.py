@@ -23,9 +23,14 @@ from avatar_steps.steps import info
 # Surface metrics of every avatar a run folder may hold, by metric prefix.
 SURFACES = ((rf.ALIGNED, "aligned"), (rf.AVATAR_PAPER, "paper"), (rf.AVATAR_REFINED, "refined"), (rf.AVATAR_FIT, "fit"))
 # The elapsed time each stage records in its own file, by stage name.
-STAGE_TIMES = ((rf.ALIGNED_INFO, "align_reference"), (rf.REFERENCE_INFO, "render_reference"),
-               (rf.PARTS_INFO, "divide_parts"), (rf.PAPER_INFO, "displace"), (rf.FIT_INFO, "fit_body"),
-               (rf.COLOR_INFO, "color"))
+STAGE_TIMES = (
+    (rf.ALIGNED_INFO, "align_reference"),
+    (rf.REFERENCE_INFO, "render_reference"),
+    (rf.PARTS_INFO, "divide_parts"),
+    (rf.PAPER_INFO, "displace"),
+    (rf.FIT_INFO, "fit_body"),
+    (rf.COLOR_INFO, "color"),
+)
 
 
 def hull_metrics(ds: Dataset, occ, origin, vs) -> dict:
@@ -56,11 +61,15 @@ def reference_metrics(run: Path, ds: Dataset | None) -> dict:
     if not (run / rf.REFERENCE).is_dir():
         return {}
     cams = rf.read_cameras(run)
-    ious = {c.id: reference.silhouette_iou(a, m)
-            for c, a, m in zip(cams, rf.read_reference_masks(run, cams), rf.read_masks(run, cams))}
-    out = {"aligned_silhouette_iou_mean": float(np.mean(list(ious.values()))),
-           "aligned_silhouette_iou_min": float(np.min(list(ious.values()))),
-           "aligned_silhouette_iou": ious}
+    ious = {
+        c.id: reference.silhouette_iou(a, m)
+        for c, a, m in zip(cams, rf.read_reference_masks(run, cams), rf.read_masks(run, cams))
+    }
+    out = {
+        "aligned_silhouette_iou_mean": float(np.mean(list(ious.values()))),
+        "aligned_silhouette_iou_min": float(np.min(list(ious.values()))),
+        "aligned_silhouette_iou": ious,
+    }
     if ds is not None and (run / rf.ALIGNED_INFO).is_file():
         m = skeleton_metrics(ds, io.read_json(run / rf.ALIGNED_INFO)["joints"])
         if m:
@@ -77,8 +86,11 @@ def image_metrics(prefix: str, V, F, colors, cams, ds: Dataset, masks=None) -> d
     if masks is None:
         masks = [io.read_mask(ds.root / "gt" / "masks" / f"{c.id}.png", (c.width, c.height)) for c in cams]
     union, subj, ious = zip(*color.compare_views(V, F, colors, cams, imgs, plates, masks))
-    return {f"{prefix}_psnr_db": float(np.mean(union)), f"{prefix}_psnr_subject_db": float(np.mean(subj)),
-            f"{prefix}_silhouette_iou": float(np.mean(ious))}
+    return {
+        f"{prefix}_psnr_db": float(np.mean(union)),
+        f"{prefix}_psnr_subject_db": float(np.mean(subj)),
+        f"{prefix}_silhouette_iou": float(np.mean(ious)),
+    }
 
 
 def avatar_metrics(run: Path, ds: Dataset | None) -> dict:
@@ -90,10 +102,14 @@ def avatar_metrics(run: Path, ds: Dataset | None) -> dict:
     V, F, C, _ = io.read_mesh(run / rf.AVATAR, field="avatar")
     cams = rf.read_cameras(run)
     masks = rf.read_masks(run, cams)
-    ious = {c.id: reference.silhouette_iou(a, m)
-            for c, a, m in zip(cams, reference.silhouettes(V, F, cams), masks)}
-    out.update({"silhouette_iou_min": float(min(ious.values())), "silhouette_iou_mean": float(np.mean(list(ious.values()))),
-                "silhouette_iou": ious})
+    ious = {c.id: reference.silhouette_iou(a, m) for c, a, m in zip(cams, reference.silhouettes(V, F, cams), masks)}
+    out.update(
+        {
+            "silhouette_iou_min": float(min(ious.values())),
+            "silhouette_iou_mean": float(np.mean(list(ious.values()))),
+            "silhouette_iou": ious,
+        }
+    )
     gt = None if ds is None else ds.root / "gt" / "mesh.ply"
     if gt is not None and gt.is_file():
         gv, gf, _, _ = io.read_mesh(gt, field="ground truth")
@@ -120,8 +136,11 @@ def calibration_metrics(run: Path, ds: Dataset) -> dict:
     by_id = {c.id: c for c in io.read_cameras(truth)}
     pts = io.read_mesh(ds.root / "gt" / "mesh.ply")[0][::10] if (ds.root / "gt" / "mesh.ply").is_file() else None
     err = calibrate.calibration_error(used, [by_id[c.id] for c in used], pts)
-    out = {"calibration_rotation_deg_max": err["rotation_deg_max"], "calibration_centre_m_max": err["centre_m_max"],
-           "calibration_focal_rel_max": err["focal_rel_max"]}
+    out = {
+        "calibration_rotation_deg_max": err["rotation_deg_max"],
+        "calibration_centre_m_max": err["centre_m_max"],
+        "calibration_focal_rel_max": err["focal_rel_max"],
+    }
     if "reprojection_px_rms_mean" in err:
         out["calibration_reprojection_px"] = err["reprojection_px_rms_mean"]
     return out
@@ -135,8 +154,12 @@ def heldout_metrics(run: Path, heldout) -> dict:
     truth = held.root / "gt" / "cameras.json"
     held_cams = held.cameras() if (held.root / "cameras.json").is_file() else io.read_cameras(truth)
     m = image_metrics("heldout", V, F, C, held_cams, held)
-    return {"heldout_psnr_db": m["heldout_psnr_db"], "heldout_psnr_subject_db": m["heldout_psnr_subject_db"],
-            "heldout_silhouette_iou": m["heldout_silhouette_iou"], "heldout_views": len(held.view_ids)}
+    return {
+        "heldout_psnr_db": m["heldout_psnr_db"],
+        "heldout_psnr_subject_db": m["heldout_psnr_subject_db"],
+        "heldout_silhouette_iou": m["heldout_silhouette_iou"],
+        "heldout_views": len(held.view_ids),
+    }
 
 
 def failed_metrics(run: Path, ds: Dataset) -> dict:

@@ -9,20 +9,13 @@ from avatar_steps import io
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import select_views
 from avatar_steps.errors import require
-from avatar_steps.pipeline import Options, carve, check_resolution
-from avatar_steps.steps import info
-
-
-def hull_options(args) -> Options:
-    """The hull's settings from the command line (the other settings at their defaults)."""
-    return Options(resolution=args.resolution, views=args.views, backend=args.backend,
-                   conservative=args.conservative, margin=args.margin)
+from avatar_steps.pipeline import Options, carve
+from avatar_steps.steps import info, options_from_args
 
 
 def cmd_hull(args) -> None:
     """Visual hull from a segment folder (masks/ + cameras.json): hull.npz, hull_mesh.ply."""
-    check_resolution(args.resolution)
-    opts = hull_options(args)
+    opts = options_from_args(args)
     seg = Path(args.silhouettes)
     cams_all = io.read_cameras(seg / rf.CAMERAS)
     idx = select_views(len(cams_all), args.views)
@@ -36,8 +29,9 @@ def cmd_hull(args) -> None:
     t = time.perf_counter()
     h = carve(cams, masks, opts)
     elapsed = time.perf_counter() - t
-    rf.write_hull_outputs(Path(args.out), cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend,
-                          opts.conservative)
+    rf.write_hull_outputs(
+        Path(args.out), cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend, opts.conservative
+    )
     info(f"hull {h.grid.shape} from {len(cams)} views: {int(h.occupancy.sum())} voxels in {elapsed:.3f} s")
 
 
@@ -46,12 +40,22 @@ def add_hull_args(p) -> None:
     d = Options()
     p.add_argument("--resolution", type=int, default=d.resolution, help="voxels along the box's longest side (8..1024)")
     p.add_argument("--views", type=int, default=d.views, help="use K views taken evenly (default: all)")
-    p.add_argument("--backend", choices=["octree", "cpu", "gl"], default=d.backend,
-                   help="hull carving: coarse-to-fine octree (default; the plane sweep's voxels), the paper's plane "
-                        "sweep on the CPU (OpenCV) or through moderngl")
-    p.add_argument("--conservative", action="store_true", help="test whole voxel footprints (hull contains the subject)")
-    p.add_argument("--margin", type=int, default=d.margin,
-                   help="grow the silhouettes by N pixels before carving (for a rough calibration)")
+    p.add_argument(
+        "--backend",
+        choices=["octree", "cpu", "gl"],
+        default=d.backend,
+        help="hull carving: coarse-to-fine octree (default; the plane sweep's voxels), the paper's plane "
+        "sweep on the CPU (OpenCV) or through moderngl",
+    )
+    p.add_argument(
+        "--conservative", action="store_true", help="test whole voxel footprints (hull contains the subject)"
+    )
+    p.add_argument(
+        "--margin",
+        type=int,
+        default=d.margin,
+        help="grow the silhouettes by N pixels before carving (for a rough calibration)",
+    )
 
 
 def add_parser(sub) -> None:

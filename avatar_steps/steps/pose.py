@@ -23,8 +23,10 @@ def cmd_slices(args) -> None:
     data["phantom_parts_litres"] = pose.phantoms
     data["elapsed_s"] = pose.timings["slice_moments"]
     io.write_json(run / rf.SLICES, data)
-    info(f"{len(sl)} blobs in {len(set(sl.index.tolist()))} Y slices, {int(sl.track.max()) + 1} tracks, "
-         f"{sum(1 for e in sl.events if set(e) & {'split', 'merge', 'change'})} discontinuities")
+    info(
+        f"{len(sl)} blobs in {len(set(sl.index.tolist()))} Y slices, {int(sl.track.max()) + 1} tracks, "
+        f"{sum(1 for e in sl.events if set(e) & {'split', 'merge', 'change'})} discontinuities"
+    )
 
 
 def cmd_skeleton(args) -> None:
@@ -48,14 +50,20 @@ def cmd_figures(args) -> None:
     occ, grid = rf.read_hull_grid(run)
     sl = slicing.slice_volume(occ, grid)
     skel = io.read_json(run / rf.SKELETON) if (run / rf.SKELETON).is_file() else None
-    big = sl.area >= max(4e-4, grid.voxel_size ** 2)
+    big = sl.area >= max(4e-4, grid.voxel_size**2)
     out = Path(args.out) if args.out else run / rf.FIGURES
     name = args.title or run.name
     with io.atomic_path(out / "hull_centroids.png") as tmp:
         figures.hull_centroids(occ, grid, sl.centroid[big], skel, tmp, title=f"{name}: hull, centroids, skeleton")
     with io.atomic_path(out / "slice_ellipses.png") as tmp:
-        figures.slice_ellipses(sl.centroid[big], sl.orientation[big], sl.alpha[big], sl.beta[big], tmp,
-                               title=f"{name}: slices and fitting ellipses")
+        figures.slice_ellipses(
+            sl.centroid[big],
+            sl.orientation[big],
+            sl.alpha[big],
+            sl.beta[big],
+            tmp,
+            title=f"{name}: slices and fitting ellipses",
+        )
     info(f"figures in {out}")
 
 

@@ -11,31 +11,24 @@ import numpy as np
 from avatar_steps import export, io, skeleton, slicing
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset
-from avatar_steps.pipeline import Options, check_resolution, run_pipeline, skeleton_or_fail
-from avatar_steps.steps import info
+from avatar_steps.pipeline import Options, run_pipeline, skeleton_or_fail
+from avatar_steps.steps import info, options_from_args
 from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, skeleton_metrics, summary
 from avatar_steps.steps.hull import add_hull_args
-from avatar_steps.steps.reference import add_reference_args, parse_shape
+from avatar_steps.steps.reference import add_reference_args
 from avatar_steps.steps.reshape import add_fit_args, add_paper_args
-
-
-def options_from_args(args) -> Options:
-    """The reconstruct settings from the command line, checked."""
-    shape = parse_shape(args.shape)
-    return Options(resolution=args.resolution, views=args.views, backend=args.backend,
-                   conservative=args.conservative, margin=args.margin, threshold=args.threshold,
-                   method=args.method, merge=args.merge, refine=args.refine, smooth=args.smooth,
-                   shape=tuple(shape) if shape is not None else None, faces=args.faces,
-                   iterations=args.iterations, freeform=args.freeform).validate()
 
 
 def write_reconstruction(out: Path, rec, options: Options) -> None:
     """The run folder of an in-process run: the files the workflow's stages write."""
     timings = rec.timings
-    rf.write_hull_outputs(out, rec.cameras, rec.masks, rec.hull, timings, options.backend, options.conservative,
-                          rec.hull_mesh)
-    io.write_json(out / rf.SLICES, {**slicing.slices_to_json(rec.pose.slices, rec.pose.extra),
-                                    "elapsed_s": timings["slice_moments"]})
+    rf.write_hull_outputs(
+        out, rec.cameras, rec.masks, rec.hull, timings, options.backend, options.conservative, rec.hull_mesh
+    )
+    io.write_json(
+        out / rf.SLICES,
+        {**slicing.slices_to_json(rec.pose.slices, rec.pose.extra), "elapsed_s": timings["slice_moments"]},
+    )
     sk = skeleton_or_fail(rec.skeleton, out / rf.HULL)
     io.write_json(out / rf.SKELETON, {**skeleton.skeleton_to_json(sk), "elapsed_s": timings["fit_skeleton"]})
     if rec.aligned is None:
@@ -47,7 +40,9 @@ def write_reconstruction(out: Path, rec, options: Options) -> None:
         for name, X in rec.paper.candidates.items():
             rf.write_candidate(out, name, X, al.faces, attrs)
     if rec.fit is not None:
-        rf.write_fit(out, rec.fit, rec.fit_vertices, al.faces, al.parts, {"timings_s": {"fit_body": timings["fit_body"]}})
+        rf.write_fit(
+            out, rec.fit, rec.fit_vertices, al.faces, al.parts, {"timings_s": {"fit_body": timings["fit_body"]}}
+        )
     io.write_ply(out / rf.AVATAR, rec.vertices, al.faces, colors=rec.colors, vertex_attributes=attrs)
     io.write_json(out / rf.SHAPE_INFO, {"method": options.method, "joints": rec.joints})
     export.write_glb(out / rf.GLB, rec.glb)
@@ -56,7 +51,6 @@ def write_reconstruction(out: Path, rec, options: Options) -> None:
 def cmd_reconstruct(args) -> None:
     """The whole pipeline in one process: masks, hull, slices, skeleton, aligned reference, the
     avatar (paper's mapping or fit), its colour and glTF, and metrics, into OUT (docs/conventions.md)."""
-    check_resolution(args.resolution)
     opts = options_from_args(args)
     ds = Dataset(args.dataset)
     out = Path(args.out)
@@ -72,8 +66,9 @@ def cmd_reconstruct(args) -> None:
     if rec.aligned is not None:
         metrics.update(avatar_metrics(out, ds))
     timings["evaluate"] = time.perf_counter() - t
-    metrics.update({"timings_s": timings, "views": len(rec.cameras), "resolution": opts.resolution,
-                    "method": opts.method})
+    metrics.update(
+        {"timings_s": timings, "views": len(rec.cameras), "resolution": opts.resolution, "method": opts.method}
+    )
     io.write_json(out / rf.METRICS, metrics)
     info(f"{ds.name}: {len(rec.cameras)} views, {opts.resolution}^3 -> {out}; " + summary(metrics))
 

@@ -5,27 +5,15 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-
 from avatar_steps import figures, io, reference
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset
-from avatar_steps.errors import InputError, require
-from avatar_steps.pipeline import aligned_info, align_stage, check_reference
-from avatar_steps.steps import info
+from avatar_steps.errors import require
+from avatar_steps.pipeline import align_stage, aligned_info, check_reference
+from avatar_steps.steps import info, parse_shape
 
 # The joints the alignment needs from skeleton.json.
 ALIGN_JOINTS = ("HumanoidRoot", "l_hip", "r_hip", "vl1", "head_top", "l_ankle", "r_ankle")
-
-
-def parse_shape(text: str | None):
-    """``--shape``: six comma-separated numbers, or None."""
-    if not text:
-        return None
-    try:
-        return [float(x) for x in text.split(",")]
-    except ValueError:
-        raise InputError("(command line)", "--shape", "six comma-separated values in 0..1 "
-                         "(gender, age, muscle, weight, height, proportions)") from None
 
 
 def reference_args(args):

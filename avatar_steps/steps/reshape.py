@@ -40,17 +40,42 @@ def cmd_displace(args) -> None:
     V, F, parts = rf.read_aligned(run)
     ref_parts, ref_depths = rf.read_reference_views(run, cams)
     sub = rf.read_part_maps(run / rf.PARTS, cams)
-    res = paper_stage(V, F, parts, cams, masks, ref_parts, ref_depths, sub, args.merge, args.smooth, args.refine,
-                      where=run / rf.ALIGNED)
+    res = paper_stage(
+        V,
+        F,
+        parts,
+        cams,
+        masks,
+        ref_parts,
+        ref_depths,
+        sub,
+        args.merge,
+        args.smooth,
+        args.refine,
+        where=run / rf.ALIGNED,
+    )
     attrs = {"part": parts.astype(np.int32), "views_seen": res.seen.astype(np.int32)}
     for name, X in res.candidates.items():
         rf.write_candidate(run, name, X, F, attrs)
-    io.write_json(run / rf.PAPER_INFO, {
-        "method": "paper", "merge": args.merge, "smooth": args.smooth, "refine": args.refine,
-        "elapsed_s": res.timings["displace"], "refine_s": res.timings["refine"],
-        "seen_share": float((res.seen > 0).mean()), "silhouette_iou_mean": res.scores, "avatar": res.best})
-    info(f"avatar: {len(V)} vertices, {(res.seen > 0).mean():.1%} seen; silhouette IoU "
-         + ", ".join(f"{k} {v:.3f}" for k, v in res.scores.items()) + f"; the better: {res.best}")
+    io.write_json(
+        run / rf.PAPER_INFO,
+        {
+            "method": "paper",
+            "merge": args.merge,
+            "smooth": args.smooth,
+            "refine": args.refine,
+            "elapsed_s": res.timings["displace"],
+            "refine_s": res.timings["refine"],
+            "seen_share": float((res.seen > 0).mean()),
+            "silhouette_iou_mean": res.scores,
+            "avatar": res.best,
+        },
+    )
+    info(
+        f"avatar: {len(V)} vertices, {(res.seen > 0).mean():.1%} seen; silhouette IoU "
+        + ", ".join(f"{k} {v:.3f}" for k, v in res.scores.items())
+        + f"; the better: {res.best}"
+    )
 
 
 def cmd_fit(args) -> None:
@@ -64,12 +89,25 @@ def cmd_fit(args) -> None:
     occ, origin, vs = io.read_hull(run / rf.HULL)
     ref = reference_of(start)
     t = time.perf_counter()
-    res, V, F, times, iou = fit_stage(cams, masks, start, (occ.astype(bool), origin, vs), ref, args.iterations,
-                                      args.freeform)
+    res, V, F, times, iou = fit_stage(
+        cams, masks, start, (occ.astype(bool), origin, vs), ref, args.iterations, args.freeform
+    )
     elapsed = time.perf_counter() - t
     require(len(V) == len(parts), run / rf.ALIGNED, "vertices", f"{len(V)} vertices, as the fitted body")
-    rf.write_fit(run, res, V, F, parts, {"silhouette_iou_mean": iou, "iterations": args.iterations,
-                                         "freeform": args.freeform, "timings_s": times, "elapsed_s": elapsed})
+    rf.write_fit(
+        run,
+        res,
+        V,
+        F,
+        parts,
+        {
+            "silhouette_iou_mean": iou,
+            "iterations": args.iterations,
+            "freeform": args.freeform,
+            "timings_s": times,
+            "elapsed_s": elapsed,
+        },
+    )
     if args.method == "fit":
         source, joints = rf.AVATAR_FIT, res.joints
     else:
@@ -78,8 +116,11 @@ def cmd_fit(args) -> None:
     SV, SF, SC, sattrs = io.read_mesh(run / source, field="avatar")
     io.write_ply(run / rf.AVATAR_SHAPE, SV, SF, colors=SC, vertex_attributes=sattrs)
     io.write_json(run / rf.SHAPE_INFO, {"method": args.method, "source": source, "joints": joints})
-    info(f"fit: {res.evaluations} evaluations, rms {res.rms_px:.2f} px, silhouette IoU {iou:.3f}, phenotype "
-         + ", ".join(f"{x:.2f}" for x in res.shape) + f" in {elapsed:.2f} s; avatar_shape.ply = {source}")
+    info(
+        f"fit: {res.evaluations} evaluations, rms {res.rms_px:.2f} px, silhouette IoU {iou:.3f}, phenotype "
+        + ", ".join(f"{x:.2f}" for x in res.shape)
+        + f" in {elapsed:.2f} s; avatar_shape.ply = {source}"
+    )
 
 
 def cmd_avatar_figures(args) -> None:
@@ -92,21 +133,36 @@ def cmd_avatar_figures(args) -> None:
     sub = rf.read_part_maps(run / rf.PARTS, cams)
     ref_parts, _ = rf.read_reference_views(run, cams)
     with io.atomic_path(out / "parts_pair.png") as tmp:
-        figures.side_by_side([rf.part_colors(m) for m in sub], [rf.part_colors(m) for m in ref_parts],
-                             [c.id for c in cams], tmp,
-                             title=f"{name}: subject (top) and reference (bottom) divided into body parts")
+        figures.side_by_side(
+            [rf.part_colors(m) for m in sub],
+            [rf.part_colors(m) for m in ref_parts],
+            [c.id for c in cams],
+            tmp,
+            title=f"{name}: subject (top) and reference (bottom) divided into body parts",
+        )
     V, F, _, _ = io.read_mesh(run / rf.AVATAR, field="avatar")
     r = MeshRenderer(V, F, np.full((len(V), 3), 0.8))
     shaded = [r.render(c).rgb for c in cams]
     subj = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
     masks = rf.read_masks(run, cams)
     with io.atomic_path(out / "input_views.png") as tmp:
-        figures.side_by_side(subj, [np.where(m[..., None], im, 255).astype(np.uint8) for im, m in zip(subj, masks)],
-                             [c.id for c in cams], tmp, title=f"{name}: the input views and their segmented silhouettes",
-                             rows=("input", "segmented"))
+        figures.side_by_side(
+            subj,
+            [np.where(m[..., None], im, 255).astype(np.uint8) for im, m in zip(subj, masks)],
+            [c.id for c in cams],
+            tmp,
+            title=f"{name}: the input views and their segmented silhouettes",
+            rows=("input", "segmented"),
+        )
     with io.atomic_path(out / "avatar.png") as tmp:
-        figures.side_by_side(subj, shaded, [c.id for c in cams], tmp, title=f"{name}: subject and reconstructed avatar",
-                             rows=("subject", "avatar"))
+        figures.side_by_side(
+            subj,
+            shaded,
+            [c.id for c in cams],
+            tmp,
+            title=f"{name}: subject and reconstructed avatar",
+            rows=("subject", "avatar"),
+        )
     gt = ds.root / "gt" / "mesh.ply"
     if gt.is_file():
         gv, gf, _, _ = io.read_mesh(gt)
@@ -119,24 +175,44 @@ def cmd_avatar_figures(args) -> None:
 def add_paper_args(p, refine: int) -> None:
     """The paper's mapping's flags, shared by ``displace`` and ``reconstruct``."""
     d = Options()
-    p.add_argument("--merge", choices=["mean", "lsq"], default=d.merge,
-                   help="merge of the views: the paper's mean, or least squares on the planes normal to the sight")
-    p.add_argument("--refine", type=int, default=refine,
-                   help="iterations snapping the outline onto the silhouettes after the mapping (0: none)")
-    p.add_argument("--smooth", type=int, default=d.smooth,
-                   help="Laplacian smoothing steps of the merged displacement, hands and feet moved as a whole "
-                        "(0: the paper's plain mean, every vertex on its own)")
+    p.add_argument(
+        "--merge",
+        choices=["mean", "lsq"],
+        default=d.merge,
+        help="merge of the views: the paper's mean, or least squares on the planes normal to the sight",
+    )
+    p.add_argument(
+        "--refine",
+        type=int,
+        default=refine,
+        help="iterations snapping the outline onto the silhouettes after the mapping (0: none)",
+    )
+    p.add_argument(
+        "--smooth",
+        type=int,
+        default=d.smooth,
+        help="Laplacian smoothing steps of the merged displacement, hands and feet moved as a whole "
+        "(0: the paper's plain mean, every vertex on its own)",
+    )
 
 
 def add_fit_args(p) -> None:
     """The fit method's flags, shared by ``fit`` and ``reconstruct``."""
     d = Options()
-    p.add_argument("--method", choices=["fit", "paper"], default=d.method,
-                   help="the avatar's shape: the body model fitted to the silhouettes (default; the lower surface "
-                        "error on every synthetic set) or the paper's mapping (the better of paper and refined)")
+    p.add_argument(
+        "--method",
+        choices=["fit", "paper"],
+        default=d.method,
+        help="the avatar's shape: the body model fitted to the silhouettes (default; the lower surface "
+        "error on every synthetic set) or the paper's mapping (the better of paper and refined)",
+    )
     p.add_argument("--iterations", type=int, default=d.iterations, help="Levenberg-Marquardt iterations of the fit")
-    p.add_argument("--freeform", type=int, default=d.freeform,
-                   help="iterations of the free-form refinement (Laplacian-regularised, inside the hull; 0: none)")
+    p.add_argument(
+        "--freeform",
+        type=int,
+        default=d.freeform,
+        help="iterations of the free-form refinement (Laplacian-regularised, inside the hull; 0: none)",
+    )
 
 
 def add_parser(sub) -> None:

@@ -41,7 +41,7 @@ sys.path.insert(0, str(REPO))
 from avatar_steps import check, cli, damage, io, synthetic  # noqa: E402
 from avatar_steps.dataset import Dataset  # noqa: E402
 
-BAD_MM = 25.0     # the criterion: a mean surface error over 25 mm
+BAD_MM = 25.0  # the criterion: a mean surface error over 25 mm
 BAD_MPJPE_CM = 10.0  # a second reading: a skeleton too wrong to animate (joints 10 cm off on average)
 SPECS = REPO / "datasets_synthetic"
 POSES = ["arms_raised", "arms_forward", "legs_apart", "step", "turned_torso", "turned_away"]
@@ -69,38 +69,162 @@ CASES = {
     "wolf_v4": ("wolf", None, 4, 64, 0, "4 views at 90 degrees"),
     "wolf_v3": ("wolf", None, 3, 64, 0, "3 views"),
     "wolf_two_views": ("wolf", lambda d: damage.keep_views(d, 2), None, 64, 0, "2 views"),
-    "wolf_arm": ("wolf", lambda d: damage.paint_out_parts(d, "view_00"), None, 128, 0, "left arm painted out of view_00"),
-    "step_arm": ("step", lambda d: damage.paint_out_parts(d, "view_01", ("r_upperarm", "r_forearm", "r_hand")),
-                 None, 128, 0, "right arm painted out of view_01"),
-    "wolf_hand": ("wolf", lambda d: damage.paint_out_parts(d, "view_00", ("l_hand",)), None, 128, 0,
-                  "left hand painted out of view_00"),
-    "roberto_arm": ("roberto", lambda d: damage.paint_out_parts(d, "view_00"), None, 64, 2,
-                    "left arm painted out of view_00"),
-    "wolf_object": ("wolf", lambda d: damage.add_object(d, "view_03"), None, 128, 0,
-                    "an object at the feet in view_03 only"),
-    "wolf_rot5_pan": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 5.0, "y"), None, 128, 0, "view_02 panned 5 deg"),
-    "wolf_rot5_tilt": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 5.0, "x"), None, 128, 0, "view_02 tilted 5 deg"),
-    "wolf_rot5_roll": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 5.0, "z"), None, 128, 0, "view_02 rolled 5 deg"),
+    "wolf_arm": (
+        "wolf",
+        lambda d: damage.paint_out_parts(d, "view_00"),
+        None,
+        128,
+        0,
+        "left arm painted out of view_00",
+    ),
+    "step_arm": (
+        "step",
+        lambda d: damage.paint_out_parts(d, "view_01", ("r_upperarm", "r_forearm", "r_hand")),
+        None,
+        128,
+        0,
+        "right arm painted out of view_01",
+    ),
+    "wolf_hand": (
+        "wolf",
+        lambda d: damage.paint_out_parts(d, "view_00", ("l_hand",)),
+        None,
+        128,
+        0,
+        "left hand painted out of view_00",
+    ),
+    "roberto_arm": (
+        "roberto",
+        lambda d: damage.paint_out_parts(d, "view_00"),
+        None,
+        64,
+        2,
+        "left arm painted out of view_00",
+    ),
+    "wolf_object": (
+        "wolf",
+        lambda d: damage.add_object(d, "view_03"),
+        None,
+        128,
+        0,
+        "an object at the feet in view_03 only",
+    ),
+    "wolf_rot5_pan": (
+        "wolf",
+        lambda d: damage.rotate_camera(d, "view_02", 5.0, "y"),
+        None,
+        128,
+        0,
+        "view_02 panned 5 deg",
+    ),
+    "wolf_rot5_tilt": (
+        "wolf",
+        lambda d: damage.rotate_camera(d, "view_02", 5.0, "x"),
+        None,
+        128,
+        0,
+        "view_02 tilted 5 deg",
+    ),
+    "wolf_rot5_roll": (
+        "wolf",
+        lambda d: damage.rotate_camera(d, "view_02", 5.0, "z"),
+        None,
+        128,
+        0,
+        "view_02 rolled 5 deg",
+    ),
     "wolf_rot2": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 2.0, "y"), None, 128, 0, "view_02 panned 2 deg"),
-    "wolf_rot2_tilt": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 2.0, "x"), None, 128, 0, "view_02 tilted 2 deg"),
-    "wolf_rot1.5": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 1.5, "y"), None, 128, 0, "view_02 panned 1.5 deg"),
-    "wolf_rot1_tilt": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 1.0, "x"), None, 128, 0, "view_02 tilted 1 deg"),
-    "arms_raised_rot1.5": ("arms_raised", lambda d: damage.rotate_camera(d, "view_03", 1.5, "y"), None, 128, 0,
-                           "view_03 panned 1.5 deg"),
-    "step_rot3_roll": ("step", lambda d: damage.rotate_camera(d, "view_06", 3.0, "z"), None, 128, 0, "view_06 rolled 3 deg"),
+    "wolf_rot2_tilt": (
+        "wolf",
+        lambda d: damage.rotate_camera(d, "view_02", 2.0, "x"),
+        None,
+        128,
+        0,
+        "view_02 tilted 2 deg",
+    ),
+    "wolf_rot1.5": (
+        "wolf",
+        lambda d: damage.rotate_camera(d, "view_02", 1.5, "y"),
+        None,
+        128,
+        0,
+        "view_02 panned 1.5 deg",
+    ),
+    "wolf_rot1_tilt": (
+        "wolf",
+        lambda d: damage.rotate_camera(d, "view_02", 1.0, "x"),
+        None,
+        128,
+        0,
+        "view_02 tilted 1 deg",
+    ),
+    "arms_raised_rot1.5": (
+        "arms_raised",
+        lambda d: damage.rotate_camera(d, "view_03", 1.5, "y"),
+        None,
+        128,
+        0,
+        "view_03 panned 1.5 deg",
+    ),
+    "step_rot3_roll": (
+        "step",
+        lambda d: damage.rotate_camera(d, "view_06", 3.0, "z"),
+        None,
+        128,
+        0,
+        "view_06 rolled 3 deg",
+    ),
     "wolf_rot1": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 1.0, "y"), None, 128, 0, "view_02 panned 1 deg"),
-    "wolf_rot0.5": ("wolf", lambda d: damage.rotate_camera(d, "view_02", 0.5, "y"), None, 128, 0, "view_02 panned 0.5 deg"),
-    "turned_away_rot1_roll": ("turned_away", lambda d: damage.rotate_camera(d, "view_05", 1.0, "z"), None, 128, 0,
-                              "view_05 rolled 1 deg"),
+    "wolf_rot0.5": (
+        "wolf",
+        lambda d: damage.rotate_camera(d, "view_02", 0.5, "y"),
+        None,
+        128,
+        0,
+        "view_02 panned 0.5 deg",
+    ),
+    "turned_away_rot1_roll": (
+        "turned_away",
+        lambda d: damage.rotate_camera(d, "view_05", 1.0, "z"),
+        None,
+        128,
+        0,
+        "view_05 rolled 1 deg",
+    ),
     "wolf_cut_knees": ("wolf", lambda d: damage.cut_at(d, "view_00", "knee"), None, 128, 0, "view_00 cut at the knees"),
-    "wolf_cut_ankles": ("wolf", lambda d: damage.cut_at(d, "view_00", "ankle"), None, 128, 0, "view_00 cut at the ankles"),
+    "wolf_cut_ankles": (
+        "wolf",
+        lambda d: damage.cut_at(d, "view_00", "ankle"),
+        None,
+        128,
+        0,
+        "view_00 cut at the ankles",
+    ),
     "wolf_cut_shins": ("wolf", lambda d: damage.cut_at(d, "view_00", "shin"), None, 128, 0, "view_00 cut at the shins"),
-    "wolf_cut_head": ("wolf", lambda d: damage.cut_at(d, "view_00", "head", "top"), None, 128, 0,
-                      "view_00 cut through the head"),
-    "wolf_arms_down": (("variant", _wolf_variant("wolf_arms_down", ARMS_DOWN)), None, None, 128, 0,
-                       "wolf, arms hanging against the torso"),
-    "wolf_arms_down_v4": (("variant", _wolf_variant("wolf_arms_down", ARMS_DOWN)), None, 4, 128, 0,
-                          "wolf, arms against the torso, 4 views"),
+    "wolf_cut_head": (
+        "wolf",
+        lambda d: damage.cut_at(d, "view_00", "head", "top"),
+        None,
+        128,
+        0,
+        "view_00 cut through the head",
+    ),
+    "wolf_arms_down": (
+        ("variant", _wolf_variant("wolf_arms_down", ARMS_DOWN)),
+        None,
+        None,
+        128,
+        0,
+        "wolf, arms hanging against the torso",
+    ),
+    "wolf_arms_down_v4": (
+        ("variant", _wolf_variant("wolf_arms_down", ARMS_DOWN)),
+        None,
+        4,
+        128,
+        0,
+        "wolf, arms against the torso, 4 views",
+    ),
 }
 
 
@@ -129,7 +253,7 @@ def _quiet(argv) -> tuple[int, str]:
         except Exception as e:  # a crash is a failed run too, recorded
             return 1, f"{type(e).__name__}: {e}"
     lines = [ln for ln in err.getvalue().splitlines() if ln.startswith("error:")]
-    return rc, lines[-1][len("error: "):] if lines else ""
+    return rc, lines[-1][len("error: ") :] if lines else ""
 
 
 def reconstruct(ds: Path, run: Path, views, resolution, margin, method) -> dict:
@@ -178,18 +302,36 @@ def main(argv=None) -> int:
         main_reason = next((x for x in r.reasons if x.severity == r.verdict), None)
         bad = "failed" in rec or rec.get("surface_mean_mm", 0) > BAD_MM
         bad_pose = bad or (rec.get("mpjpe_cm") or 0) > BAD_MPJPE_CM
-        row = {"case": name, "what": what, "method": args.method, "views": views or len(Dataset(ds).view_ids), "resolution": res,
-               "margin_px": margin, "verdict": r.verdict,
-               "reasons": ";".join(f"{x.severity}:{x.code}" + (f"@{x.view}" if x.view else "") for x in r.reasons),
-               "main_value": None if main_reason is None else main_reason.value,
-               "uncovered_max": r.summary.get("uncovered_max"), "culprit": r.summary.get("culprit"),
-               "check_s": t_check, "failed": rec.get("failed", ""), "failed_stage": rec.get("failed_stage", ""),
-               "hull_iou": rec.get("hull_iou"), "mpjpe_cm": rec.get("mpjpe_cm"),
-               "surface_mean_mm": rec.get("surface_mean_mm"), "surface_p95_mm": rec.get("surface_p95_mm"),
-               "bad": bad, "bad_or_pose": bad_pose, "reconstruct_s": rec["reconstruct_s"], "damage": detail}
+        row = {
+            "case": name,
+            "what": what,
+            "method": args.method,
+            "views": views or len(Dataset(ds).view_ids),
+            "resolution": res,
+            "margin_px": margin,
+            "verdict": r.verdict,
+            "reasons": ";".join(f"{x.severity}:{x.code}" + (f"@{x.view}" if x.view else "") for x in r.reasons),
+            "main_value": None if main_reason is None else main_reason.value,
+            "uncovered_max": r.summary.get("uncovered_max"),
+            "culprit": r.summary.get("culprit"),
+            "check_s": t_check,
+            "failed": rec.get("failed", ""),
+            "failed_stage": rec.get("failed_stage", ""),
+            "hull_iou": rec.get("hull_iou"),
+            "mpjpe_cm": rec.get("mpjpe_cm"),
+            "surface_mean_mm": rec.get("surface_mean_mm"),
+            "surface_p95_mm": rec.get("surface_p95_mm"),
+            "bad": bad,
+            "bad_or_pose": bad_pose,
+            "reconstruct_s": rec["reconstruct_s"],
+            "damage": detail,
+        }
         rows.append(row)
-        err = ("failed (" + row["failed_stage"] + ")" if row["failed"]
-               else f"{row['surface_mean_mm']:.1f} mm, {row['mpjpe_cm']:.1f} cm")
+        err = (
+            "failed (" + row["failed_stage"] + ")"
+            if row["failed"]
+            else f"{row['surface_mean_mm']:.1f} mm, {row['mpjpe_cm']:.1f} cm"
+        )
         print(f"{name:24s} {r.verdict:9s} {err:22s} {row['reasons']}", flush=True)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -219,8 +361,10 @@ def summary(rows, key="bad", label="bad") -> str:
         tn = sum(1 for r in rows if r["verdict"] not in flagged and not r[key])
         prec = tp / (tp + fp) if tp + fp else float("nan")
         rec = tp / (tp + fn) if tp + fn else float("nan")
-        lines.append(f"predict bad = {label}: TP {tp}, FP {fp}, FN {fn}, TN {tn}; precision {prec:.2f}, recall {rec:.2f}, "
-                     f"accuracy {(tp + tn) / max(len(rows), 1):.2f}")
+        lines.append(
+            f"predict bad = {label}: TP {tp}, FP {fp}, FN {fn}, TN {tn}; precision {prec:.2f}, recall {rec:.2f}, "
+            f"accuracy {(tp + tn) / max(len(rows), 1):.2f}"
+        )
     return "\n".join(lines)
 
 

@@ -31,11 +31,17 @@ sk = skeleton.fit_skeleton(h.occupancy, h.grid, sl, reference=ref)
 J, G, H, F = sk.joints, ds.body.joints, sk.height, sk.forward
 L = np.cross(skeleton.UP, F)
 out = {}
-for name, key in (("sacroiliac", "sacroiliac_forward"), ("vl1", "vl1_forward"), ("vc7", "vc7_forward"),
-                  ("skullbase", "skullbase_forward")):
+for name, key in (
+    ("sacroiliac", "sacroiliac_forward"),
+    ("vl1", "vl1_forward"),
+    ("vc7", "vc7_forward"),
+    ("skullbase", "skullbase_forward"),
+):
     out[key] = float(np.dot(G[name] - J[name], F) / H)
-out["hip_offset"] = (float(np.mean([np.dot(G[s + "_hip"] - J[s + "_hip"], F) for s in "lr"]) / H),
-                     float(np.mean([sg * np.dot(G[s + "_hip"] - J[s + "_hip"], L) for s, sg in (("l", 1), ("r", -1))]) / H))
+out["hip_offset"] = (
+    float(np.mean([np.dot(G[s + "_hip"] - J[s + "_hip"], F) for s in "lr"]) / H),
+    float(np.mean([sg * np.dot(G[s + "_hip"] - J[s + "_hip"], L) for s, sg in (("l", 1), ("r", -1))]) / H),
+)
 out["shoulder_forward"] = float(np.mean([np.dot(G[s + "_shoulder"] - J[s + "_shoulder"], F) for s in "lr"]) / H)
 # Shoulder width: the true outward distance over the chest's semi-axis the fit used (width 1).
 centre_dist = [abs(np.dot(J[s + "_shoulder"] - 0.5 * (J["l_shoulder"] + J["r_shoulder"]), L)) for s in "lr"]

@@ -11,7 +11,7 @@ shutil.rmtree(tmp, ignore_errors=True)
 with zipfile.ZipFile(wheel) as z:
     for name in z.namelist():
         if name.startswith("anny/data/") and not name.endswith("/"):
-            out = tmp / name[len("anny/"):]
+            out = tmp / name[len("anny/") :]
             out.parent.mkdir(parents=True, exist_ok=True)
             with z.open(name) as src, open(out, "wb") as dst:
                 shutil.copyfileobj(src, dst)

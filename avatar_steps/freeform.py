@@ -1,0 +1,111 @@
+"""The fit method's free-form layer: the fitted body's surface moved onto the silhouettes.
+
+After the body model explains the silhouettes (:mod:`avatar_steps.fit`), a Laplacian-
+regularised displacement of its vertices explains what the model cannot (hair, clothes, a
+shape outside its space), kept inside the visual hull by a distance field of the hull.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from avatar_steps.mapping import outline_moves, silhouette_fields
+
+
+def mesh_laplacian(faces: np.ndarray, n: int):
+    """The mesh's uniform (graph) Laplacian ``I - D^-1 A`` as a sparse (n, n) matrix."""
+    import scipy.sparse as sp
+
+    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2], faces[:, 1], faces[:, 2], faces[:, 0]])
+    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0], faces[:, 0], faces[:, 1], faces[:, 2]])
+    A = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    A.data[:] = 1.0  # duplicates (edges of two triangles) count once
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return sp.identity(n, format="csr") - sp.diags(1.0 / np.maximum(deg, 1)) @ A
+
+
+def hull_distance(occupancy: np.ndarray, origin, voxel_size: float, max_cells: int = 160):
+    """Distance (metres) outside a hull, per voxel, and its gradient: for keeping points inside.
+
+    Hulls finer than ``max_cells`` along a side are first pooled (a coarse voxel is inside when
+    any of its voxels is), which only widens the hull, so that a 512^3 hull costs what a
+    128^3 one does in time and memory.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    occ = np.asarray(occupancy, bool)
+    f = int(np.ceil(max(occ.shape) / max_cells))
+    if f > 1:
+        pad = [(0, (-n) % f) for n in occ.shape]
+        o = np.pad(occ, pad)
+        occ = o.reshape(o.shape[0] // f, f, o.shape[1] // f, f, o.shape[2] // f, f).any(axis=(1, 3, 5))
+        voxel_size = voxel_size * f
+    d = (distance_transform_edt(~occ) * voxel_size).astype(np.float32)
+    return d, np.stack(np.gradient(d, voxel_size), axis=-1), np.asarray(origin, float), float(voxel_size)
+
+
+def trilinear(field: np.ndarray, X: np.ndarray, origin, voxel_size) -> np.ndarray:
+    """A voxel field (nx, ny, nz[, C]) interpolated trilinearly at the world points X (n, 3).
+
+    ``origin``: the outer corner of voxel (0, 0, 0); ``voxel_size``: the cell side. Returns
+    (n,) or (n, C); points outside the grid take the nearest border value."""
+    from scipy.ndimage import map_coordinates
+
+    c = ((X - origin) / voxel_size - 0.5).T  # voxel centres at integer coordinates
+    if field.ndim == 3:
+        return map_coordinates(field, c, order=1, mode="nearest")
+    return np.stack([map_coordinates(field[..., k], c, order=1, mode="nearest") for k in range(field.shape[-1])], 1)
+
+
+def refine_surface(
+    vertices,
+    faces,
+    cameras,
+    masks,
+    hull=None,
+    iterations: int = 3,
+    laplacian: float = 30.0,
+    deadband_px: float = 0.0,
+    band_px: float = 1.5,
+    max_step_px: float = 2.0,
+    fields=None,
+) -> np.ndarray:
+    """Free-form refinement of the fitted surface: vertex offsets onto the silhouettes.
+
+    Each iteration moves the rendered outline's vertices onto the silhouettes where they
+    disagree by more than ``deadband_px`` (:func:`avatar_steps.mapping.outline_moves`), then
+    solves for offsets D of all vertices minimising ``sum_i w_i |D_i - d_i|^2 + laplacian *
+    |L D|^2`` (L the mesh Laplacian, so the offsets are smooth and the fitted detail is kept),
+    and pulls any vertex more than one voxel outside the visual hull back onto it.
+
+    ``hull``: (occupancy, origin, voxel_size) or None; ``fields``: the masks'
+    :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    V = np.asarray(vertices, float).copy()
+    n = len(V)
+    L = mesh_laplacian(faces, n)
+    LtL = (L.T @ L).tocsc()
+    fields = silhouette_fields(masks) if fields is None else fields
+    hd = hull_distance(*hull) if hull is not None else None
+    for _ in range(iterations):
+        A3, b3 = outline_moves(V, faces, cameras, fields, band_px, max_step_px, deadband_px)
+        moved = np.trace(A3, axis1=1, axis2=2) > 0
+        if not moved.any():
+            break
+        d = np.zeros((n, 3))
+        d[moved] = np.linalg.solve(A3[moved] + 1e-3 * np.eye(3)[None], b3[moved][..., None])[..., 0]
+        # A small pull to zero keeps shells the outline never reaches (eyes, teeth) in place.
+        lu = splu((sp.diags(moved.astype(float) + 1e-4) + laplacian * LtL).tocsc())
+        V += lu.solve(d * moved[:, None])
+        if hd is not None:
+            dist, grad, origin, vs = hd
+            out = trilinear(dist, V, origin, vs)
+            far = out > vs
+            if far.any():
+                g = trilinear(grad, V[far], origin, vs)
+                g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)
+                V[far] -= (out[far] - vs)[:, None] * g
+    return V
