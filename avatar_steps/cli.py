@@ -2,16 +2,22 @@
 
 Every subcommand reads and validates all of its input before it writes
 anything, writes each output atomically, and reports bad input as one line on
-stderr (file, field, expectation) with exit status 2 (``docs/conventions.md``).
+stderr (file, field, expectation) with exit status 2 (``docs/conventions.md``); so are a bad
+command line, a failed write (disk full, read-only) and a lack of memory. A bug is one line
+and status 70 (its traceback with ``--debug``); Ctrl-C is ``interrupted`` and status 130.
 The subcommands live in :mod:`avatar_steps.steps`, one module per rule group.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io as _io
+import errno
+import re
+import shutil
+import signal
 import sys
+import threading
+import traceback
 import warnings
 from pathlib import Path
 
@@ -30,24 +36,26 @@ def cmd_guard(args) -> None:
     When the run already failed (RUN/FAILED.json), or the stage refuses its input, the stage's
     outputs are stood in for (JSON files say {"failed": ...}, folders hold a FAILED.json, other
     files are empty) and the command succeeds; the first refusal is kept in RUN/FAILED.json.
+    Only a refusal (bad input) is turned into a stand-in: any other failure fails the job.
     """
     run = Path(args.run)
     marker = run / rf.FAILED
     cmd = list(args.command)
     if cmd and cmd[0] == "--":
         cmd = cmd[1:]
+    if cmd[:1] == ["hull"] and marker.is_file():  # the hull starts the run again: a stale refusal
+        marker.unlink()
     if marker.is_file():
         msg = io.read_json(marker).get("error", "an earlier stage failed")
         info(f"skipped: {msg}")
     else:
-        err = _io.StringIO()
-        with contextlib.redirect_stderr(err):
-            rc = main(cmd)
-        sys.stderr.write(err.getvalue())
-        if rc == 0:
+        stage = build_parser().parse_args(cmd)
+        try:
+            stage.func(stage)
             return
-        lines = [line for line in err.getvalue().strip().splitlines() if line.startswith("error:")]
-        msg = lines[-1][len("error: ") :] if lines else f"{cmd[0]} failed"
+        except InputError as e:
+            print(f"error: {e}", file=sys.stderr)
+            msg = str(e)
         io.write_json(marker, {"stage": cmd[0], "error": msg})
     for o in args.outputs:
         p = Path(o)
@@ -63,9 +71,19 @@ def cmd_guard(args) -> None:
             p.write_bytes(b"")
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse, with a bad command line as the contract's one line (``--help`` as argparse's)."""
+
+    def error(self, message):
+        m = re.match(r"argument (\S+?)(?:/\S+)?: (.*)", message, re.S)
+        field, text = (m[1], m[2]) if m else ("(arguments)", message)
+        self.exit(2, f"error: (command line): {field}: {' '.join(text.split())}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand (each step module adds its own)."""
-    ap = argparse.ArgumentParser(prog="python -m avatar_steps", description=__doc__.splitlines()[0])
+    ap = Parser(prog="python -m avatar_steps", description=__doc__.splitlines()[0])
+    ap.add_argument("--debug", action="store_true", help="print the traceback of a failure (for a bug report)")
     sub = ap.add_subparsers(dest="command", required=True)
     for module in STEP_MODULES:
         module.add_parser(sub)
@@ -77,13 +95,66 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+# What a failed write says, by errno: the expectation the file system did not meet.
+WRITE_ERRORS = {
+    errno.ENOSPC: "free space on its disk",
+    errno.EDQUOT: "free space in the disk quota",
+    errno.EFBIG: "a file size the file system allows",
+    errno.EROFS: "a writable file system",
+    errno.EACCES: "permission to write",
+    errno.EPERM: "permission to write",
+}
+
+
+def os_error_line(e: OSError, output=None) -> str:
+    """``PATH: (write): EXPECTED (the system's message)`` of a failed write (or read); PATH is
+    the file when the error names it, else the command's output."""
+    where = Path(e.filename if e.filename is not None else output or "(output)")
+    found, code = e.strerror or str(e), e.errno
+    if code is None:  # OpenCV's writers say only that they could not: a full disk, most often
+        near = next((p for p in (where, *where.parents) if p.is_dir()), None)
+        if near is not None and shutil.disk_usage(near).free < 2**16:
+            code = errno.ENOSPC
+    if code in WRITE_ERRORS:
+        return f"{where}: (write): {WRITE_ERRORS[code]} ({found})"
+    return f"{where}: (file): a file that can be read and written ({found})"
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a scheduler cancelling the job): cleaned up as Ctrl-C is."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
 def main(argv=None) -> int:
     # Library warnings (a glTF reader's, a deprecation) would break the one-line error contract.
     warnings.filterwarnings("ignore")
     args = build_parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         args.func(args)
-    except InputError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt as e:  # Ctrl-C: temporary files and folders are gone (their finally)
+        print("terminated" if isinstance(e, Terminated) else "interrupted", file=sys.stderr)
+        return 143 if isinstance(e, Terminated) else 130
+    except Exception as e:
+        if args.debug:
+            traceback.print_exc()
+        if isinstance(e, InputError):
+            line, rc = str(e), 2
+        elif isinstance(e, OSError):
+            output = next((getattr(args, k) for k in ("out", "run", "silhouettes") if getattr(args, k, None)), None)
+            line, rc = os_error_line(e, output), 2
+        elif isinstance(e, MemoryError):
+            line, rc = "(memory): (run): more free memory (try a lower --resolution or fewer --views)", 2
+        else:
+            what = " ".join(str(e).split())
+            line, rc = f"internal error (a bug): {type(e).__name__}: {what}; rerun with --debug for the traceback", 70
+        print(f"error: {line}", file=sys.stderr)
+        return rc
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     return 0

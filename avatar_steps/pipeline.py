@@ -10,6 +10,7 @@ function here touches a file except :func:`run_pipeline`, which reads the datase
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -22,6 +23,19 @@ from avatar_steps.export import JOINT_ORDER, SkinnedAvatar, hanim_parents, skin_
 
 MAX_RESOLUTION = 1024
 MIN_REFERENCE_FACES = 500
+MAX_REFERENCE_FACES = 10**6
+# The range of each numeric setting, inclusive (None: unbounded); ``threshold`` must be above 0.
+# The command line's flags are parsed against the same ranges (``avatar_steps.steps.bounded``).
+RANGES = {
+    "resolution": (8, MAX_RESOLUTION),
+    "views": (1, None),
+    "margin": (0, 200),  # pixels; a wide margin makes OpenCV's dilation slow and huge
+    "refine": (0, 50),
+    "smooth": (0, 1000),
+    "faces": (MIN_REFERENCE_FACES, MAX_REFERENCE_FACES),
+    "iterations": (0, 200),
+    "freeform": (0, 50),
+}
 # The displace stage's own default: the workflow refines the paper's mapping by 4 iterations
 # and keeps the better of the two (a reconstruct run refines only when asked).
 DISPLACE_REFINE = 4
@@ -61,6 +75,14 @@ class Options:
         """Raise InputError naming the flag when a setting is out of range; return self."""
         check_resolution(self.resolution)
         check_reference(self.shape, self.faces)
+        for name, (lo, hi) in RANGES.items():
+            x = getattr(self, name)
+            if x is not None and not (math.isfinite(x) and lo <= x and (hi is None or x <= hi)):
+                span = f"from {lo} to {hi}" if hi is not None else f"of at least {lo}"
+                raise InputError("(command line)", f"--{name}", f"an integer {span} (got {x})")
+        t = self.threshold
+        if t is not None and not (math.isfinite(t) and t > 0):
+            raise InputError("(command line)", "--threshold", f"a finite number above 0 (got {t})")
         return self
 
 
@@ -81,8 +103,10 @@ def check_reference(shape, faces) -> None:
             "--shape",
             "six comma-separated values in 0..1 (gender, age, muscle, weight, height, proportions)",
         )
-    if faces is not None and faces < MIN_REFERENCE_FACES:
-        raise InputError("(command line)", "--faces", f"at least {MIN_REFERENCE_FACES} triangles (got {faces})")
+    if faces is not None and not MIN_REFERENCE_FACES <= faces <= MAX_REFERENCE_FACES:
+        raise InputError(
+            "(command line)", "--faces", f"from {MIN_REFERENCE_FACES} to {MAX_REFERENCE_FACES} triangles (got {faces})"
+        )
 
 
 # ---------------------------------------------------------------- stages

@@ -8,6 +8,13 @@ the functions below. Every writer is atomic (``avatar_steps.io``).
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
+import hashlib
+import os
+import shutil
+import signal
 from pathlib import Path
 
 import cv2
@@ -15,7 +22,7 @@ import numpy as np
 
 from avatar_steps import hull as hull_mod
 from avatar_steps import io
-from avatar_steps.errors import require
+from avatar_steps.errors import InputError, require
 from avatar_steps.reference import PART_COLORS
 
 # ---------------------------------------------------------------- the segment folder ({results}/{dataset}/silhouettes)
@@ -49,6 +56,34 @@ GLB = "avatar.glb"
 METRICS = "metrics.json"
 FAILED = "FAILED.json"
 FIGURES = "figures"
+RUN_INFO = "run.json"  # reconstruct: options, input digests, files written, complete (written last)
+
+# What the stages after the visual hull write: a hull stage starting a run folder again removes
+# them, so that no file of an earlier run stays beside the new hull.
+LATER_STAGES = (
+    SLICES,
+    SKELETON,
+    ALIGNED,
+    ALIGNED_INFO,
+    REFERENCE,
+    PARTS,
+    AVATAR_PAPER,
+    AVATAR_REFINED,
+    PAPER_INFO,
+    AVATAR_FIT,
+    FIT_INFO,
+    AVATAR_SHAPE,
+    SHAPE_INFO,
+    AVATAR,
+    COLOR_INFO,
+    GLB,
+    METRICS,
+    FAILED,
+    FIGURES,
+    RUN_INFO,
+)
+# An existing folder holding one of these is a run folder that a new run may replace whole.
+RUN_MARKERS = (RUN_INFO, HULL, TIMINGS, FAILED)
 
 # The paper's mapping's candidates: avatar_<name>.ply for name in ("paper", "refined").
 CANDIDATE = "avatar_{}.ply"
@@ -240,3 +275,127 @@ def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
             **extra,
         },
     )
+
+
+# ---------------------------------------------------------------- a whole run folder at once
+def clear_later_stages(run: Path) -> list:
+    """Remove the files of the stages after the hull from ``run`` (an earlier run's); their names."""
+    gone = []
+    for name in LATER_STAGES:
+        p = Path(run) / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()
+        else:
+            continue
+        gone.append(name)
+    return gone
+
+
+def _sibling(out: Path, what: str) -> Path:
+    return out.with_name(f".{out.name}.{what}")
+
+
+@contextlib.contextmanager
+def run_lock(out):
+    """Hold ``.OUT.lock`` beside the run folder ``out`` (``fcntl.flock``, not waiting): a second
+    process writing the same folder gets an InputError. The lock file goes when released."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = _sibling(out, "lock")
+    while True:
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as e:
+            os.close(fd)
+            if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise
+            raise InputError(
+                out, "(lock)", f"no other run writing this folder (another avatar_steps process holds {path.name})"
+            ) from None
+        try:  # the holder before us may have removed the file we locked: lock the one there now
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        _remove_stale(out)
+        yield path
+    finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        os.close(fd)
+
+
+def _remove_stale(out: Path) -> None:
+    """The temporary folders of a run killed (``kill -9``) before its end; an earlier run folder
+    that such a run had renamed aside is put back."""
+    for p in sorted(out.parent.iterdir()):
+        if p.name.startswith(f".{out.name}.old-") and not out.exists():
+            os.rename(p, out)
+        elif p.name.startswith((f".{out.name}.tmp-", f".{out.name}.old-")):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def staged_run(out):
+    """Yield a temporary sibling folder ``.OUT.tmp-PID`` to write a whole run into; on success it
+    replaces ``out`` whole (an earlier run folder is renamed aside, the new one renamed in, the
+    old one removed), so that ``out`` is never a mix of two runs or half a run. On any failure or
+    interruption the temporary folder is removed and ``out`` stays as it was. Hold
+    :func:`run_lock` around it."""
+    out = Path(out)
+    tmp = _sibling(out, f"tmp-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        yield tmp
+        _swap(tmp, out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _swap(tmp: Path, out: Path) -> None:
+    """Put ``tmp`` in the place of ``out``, with Ctrl-C held back until it is done."""
+    stop = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+    try:
+        old = None
+        if out.exists() or out.is_symlink():
+            old = _sibling(out, f"old-{os.getpid()}")
+            os.rename(out, old)
+        try:
+            os.rename(tmp, out)
+        except BaseException:
+            if old is not None:
+                os.rename(old, out)
+            raise
+        if old is not None:
+            if old.is_dir() and not old.is_symlink():
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                old.unlink()
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, stop)
+
+
+def sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_run_info(run: Path, info: dict) -> None:
+    """run.json, written last: ``info`` (options, input digests), every file of the folder, and
+    ``complete: true``. A folder without it, or with a listed file missing, is not a whole run."""
+    run = Path(run)
+    files = sorted(p.relative_to(run).as_posix() for p in run.rglob("*") if p.is_file() and p.name != RUN_INFO)
+    io.write_json(run / RUN_INFO, {**info, "files": files, "complete": True})

@@ -15,12 +15,13 @@ from avatar_steps.dataset import Dataset
 from avatar_steps.errors import InputError, require
 from avatar_steps.pipeline import reference_of, skinned_avatar
 from avatar_steps.render import MeshRenderer
-from avatar_steps.steps import info
+from avatar_steps.steps import DEGREES, check_output, info
 
 
 def cmd_color(args) -> None:
     """avatar.ply: the avatar's shape with a colour per vertex from the input images."""
     run = Path(args.run)
+    check_output(run, [args.dataset])
     ds = Dataset(args.dataset)
     cams = rf.read_cameras(run)
     V, F, _, attrs = io.read_mesh(run / rf.AVATAR_SHAPE, field="avatar shape")
@@ -58,6 +59,7 @@ def cmd_export(args) -> None:
 def cmd_animate(args) -> None:
     """Pose avatar.glb (both arms raised, the left knee bent) and render it beside its rest pose."""
     path = Path(args.glb)
+    check_output(args.out, [path], kind="file")
     require(path.is_file(), path, "(file)", "an avatar.glb from the export stage")
     try:
         av, ibm, _ = export.read_glb(path)
@@ -104,6 +106,6 @@ def add_parser(sub) -> None:
     p = sub.add_parser("animate", help="re-pose avatar.glb (arms raised, a knee bent) and render it")
     p.add_argument("glb")
     p.add_argument("out")
-    p.add_argument("--arms", type=float, default=80.0, help="degrees both arms are raised")
-    p.add_argument("--knee", type=float, default=60.0, help="degrees the left knee is bent")
+    p.add_argument("--arms", type=DEGREES, default=80.0, help="degrees both arms are raised")
+    p.add_argument("--knee", type=DEGREES, default=60.0, help="degrees the left knee is bent")
     p.set_defaults(func=cmd_animate)

@@ -9,12 +9,13 @@ from avatar_steps import calibrate, io, synthetic
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset, dataset_cameras, segment_params, segment_views, view_sizes, view_stubs
 from avatar_steps.errors import require
-from avatar_steps.steps import info
+from avatar_steps.steps import THRESHOLD, bounded, check_output, info
 
 
 def cmd_render(args) -> None:
     """Render a synthetic dataset from its spec."""
     spec_path = Path(args.spec)
+    check_output(args.out, [spec_path], replaces=("dataset.yaml",))  # the folder is replaced whole
     data = io.read_yaml(spec_path)
     if "population" in data:
         require(args.member is not None, spec_path, "population", "a --member K to render (a population spec)")
@@ -28,6 +29,7 @@ def cmd_render(args) -> None:
 
 def cmd_segment(args) -> None:
     """Silhouettes of every view of a dataset: OUT/masks/<id>.png and OUT/segment.json."""
+    check_output(args.out, [args.dataset])
     ds = Dataset(args.dataset)
     t = time.perf_counter()
     views = view_stubs(ds)
@@ -49,6 +51,7 @@ def cmd_segment(args) -> None:
 
 def cmd_calibrate(args) -> None:
     """OUT/cameras.json: the dataset's cameras, or the rough turntable calibration; OUT/calibration.json."""
+    check_output(args.silhouettes, [args.dataset])
     ds = Dataset(args.dataset)
     seg = Path(args.silhouettes)
     sizes = view_sizes(ds)
@@ -84,13 +87,13 @@ def add_parser(sub) -> None:
         action="store_true",
         help="render the views halfway between the spec's own (views no reconstruction sees)",
     )
-    p.add_argument("--member", type=int, default=None, help="the subject of a population spec")
+    p.add_argument("--member", type=bounded(int, 0), default=None, help="the subject of a population spec")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("segment", help="silhouettes of every view by background subtraction")
     p.add_argument("dataset")
     p.add_argument("out")
-    p.add_argument("--threshold", type=float, default=None, help="colour difference threshold (Lab units)")
+    p.add_argument("--threshold", type=THRESHOLD, default=None, help="colour difference threshold (Lab units)")
     p.set_defaults(func=cmd_segment)
 
     p = sub.add_parser("calibrate", help="cameras.json of a dataset: given, or from its turntable block")

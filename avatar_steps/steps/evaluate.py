@@ -6,19 +6,17 @@ The metric names and units are listed in ``docs/conventions.md``.
 from __future__ import annotations
 
 import re
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from avatar_steps import aggregate, calibrate, color, evaluate, io, reference, skeleton
 from avatar_steps import hull as hull_mod
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset
 from avatar_steps.errors import InputError, require
-from avatar_steps.steps import info
+from avatar_steps.steps import check_output, info, setting
 
 # Surface metrics of every avatar a run folder may hold, by metric prefix.
 SURFACES = ((rf.ALIGNED, "aligned"), (rf.AVATAR_PAPER, "paper"), (rf.AVATAR_REFINED, "refined"), (rf.AVATAR_FIT, "fit"))
@@ -178,6 +176,9 @@ def failed_metrics(run: Path, ds: Dataset) -> dict:
 def cmd_evaluate(args) -> None:
     """metrics.json of a run folder against the dataset's gt/ (timings only when there is none)."""
     run = Path(args.run)
+    check_output(run, [args.dataset, args.heldout])
+    if args.out:
+        check_output(args.out, [args.dataset, args.heldout], kind="file")
     ds = Dataset(args.dataset)
     if (run / rf.FAILED).is_file():
         metrics = failed_metrics(run, ds)
@@ -220,13 +221,17 @@ RUN_METRICS = re.compile(r"(?P<dataset>[^/]+)/v(?P<views>\d+)_r(?P<resolution>\d
 
 def cmd_aggregate(args) -> None:
     """summary.csv / summary.md, paper_table.md and the plots of many runs' metrics.json."""
+    out = Path(args.out)
+    check_output(out)
     rows = []
-    for p in tqdm(args.metrics, desc="aggregate", unit="run", file=sys.stderr, mininterval=0.5):
+    for p in args.metrics:  # no progress bar: a refused file is then the only line on stderr
         m = RUN_METRICS.search(Path(p).as_posix())
         require(m is not None, p, "(path)", "a run's metrics.json under DATASET/vVIEWS_rRESOLUTION/")
-        rows.append(aggregate.row_of(m["dataset"], int(m["views"]), int(m["resolution"]), io.read_json(p)))
+        data = io.read_json(p)
+        require(isinstance(data, dict), p, "(top level)", "a JSON object (a run's metrics)")
+        require(isinstance(data.get("timings_s", {}), dict), p, "timings_s", "an object of seconds per stage")
+        rows.append(aggregate.row_of(m["dataset"], int(m["views"]), int(m["resolution"]), data))
     rows.sort(key=lambda r: (r["dataset"], r["views"], r["resolution"]))
-    out = Path(args.out)
     aggregate.write_table(rows, out / "summary.csv", out / "summary.md")
     aggregate.paper_table(rows, out / "paper_table.md")
     aggregate.plots(rows, out / "plots")
@@ -238,7 +243,7 @@ def add_parser(sub) -> None:
     p.add_argument("dataset")
     p.add_argument("run")
     p.add_argument("--out", default=None)
-    p.add_argument("--resolution", type=int, default=None)
+    p.add_argument("--resolution", type=setting("resolution"), default=None)
     p.add_argument("--heldout", default=None, help="a dataset of views the reconstruction never saw")
     p.set_defaults(func=cmd_evaluate)
 

@@ -10,13 +10,14 @@ from avatar_steps import runfolder as rf
 from avatar_steps.dataset import select_views
 from avatar_steps.errors import require
 from avatar_steps.pipeline import Options, carve
-from avatar_steps.steps import info, options_from_args
+from avatar_steps.steps import check_output, info, options_from_args, setting
 
 
 def cmd_hull(args) -> None:
     """Visual hull from a segment folder (masks/ + cameras.json): hull.npz, hull_mesh.ply."""
     opts = options_from_args(args)
-    seg = Path(args.silhouettes)
+    seg, out = Path(args.silhouettes), Path(args.out)
+    check_output(out, [seg])
     cams_all = io.read_cameras(seg / rf.CAMERAS)
     idx = select_views(len(cams_all), args.views)
     cams = [cams_all[i] for i in idx]
@@ -29,17 +30,24 @@ def cmd_hull(args) -> None:
     t = time.perf_counter()
     h = carve(cams, masks, opts)
     elapsed = time.perf_counter() - t
-    rf.write_hull_outputs(
-        Path(args.out), cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend, opts.conservative
-    )
+    # The hull starts a run folder: no file of an earlier run's later stages stays beside it.
+    gone = rf.clear_later_stages(out) if out.is_dir() else []
+    rf.write_hull_outputs(out, cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend, opts.conservative)
+    if gone:
+        info(f"removed {len(gone)} files of an earlier run from {out}: {', '.join(gone)}")
     info(f"hull {h.grid.shape} from {len(cams)} views: {int(h.occupancy.sum())} voxels in {elapsed:.3f} s")
 
 
 def add_hull_args(p) -> None:
     """The hull's flags, shared by ``hull`` and ``reconstruct``."""
     d = Options()
-    p.add_argument("--resolution", type=int, default=d.resolution, help="voxels along the box's longest side (8..1024)")
-    p.add_argument("--views", type=int, default=d.views, help="use K views taken evenly (default: all)")
+    p.add_argument(
+        "--resolution",
+        type=setting("resolution"),
+        default=d.resolution,
+        help="voxels along the box's longest side (8..1024)",
+    )
+    p.add_argument("--views", type=setting("views"), default=d.views, help="use K views taken evenly (default: all)")
     p.add_argument(
         "--backend",
         choices=["octree", "cpu", "gl"],
@@ -52,9 +60,9 @@ def add_hull_args(p) -> None:
     )
     p.add_argument(
         "--margin",
-        type=int,
+        type=setting("margin"),
         default=d.margin,
-        help="grow the silhouettes by N pixels before carving (for a rough calibration)",
+        help="grow the silhouettes by N pixels before carving (for a rough calibration; 0..200)",
     )
 
 

@@ -10,7 +10,7 @@ from avatar_steps import figures, io, skeleton, slicing
 from avatar_steps import runfolder as rf
 from avatar_steps.errors import require
 from avatar_steps.pipeline import pose_stage, skeleton_or_fail, slice_stage
-from avatar_steps.steps import info
+from avatar_steps.steps import check_output, info
 
 
 def cmd_slices(args) -> None:
@@ -47,11 +47,12 @@ def cmd_skeleton(args) -> None:
 def cmd_figures(args) -> None:
     """The pose figures of a run folder: figures/hull_centroids.png and figures/slice_ellipses.png."""
     run = Path(args.run)
+    out = Path(args.out) if args.out else run / rf.FIGURES
+    check_output(out)
     occ, grid = rf.read_hull_grid(run)
     sl = slicing.slice_volume(occ, grid)
     skel = io.read_json(run / rf.SKELETON) if (run / rf.SKELETON).is_file() else None
     big = sl.area >= max(4e-4, grid.voxel_size**2)
-    out = Path(args.out) if args.out else run / rf.FIGURES
     name = args.title or run.name
     with io.atomic_path(out / "hull_centroids.png") as tmp:
         figures.hull_centroids(occ, grid, sl.centroid[big], skel, tmp, title=f"{name}: hull, centroids, skeleton")

@@ -3,16 +3,18 @@ one run folder with the same files as the workflow's stages."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
 
-from avatar_steps import export, io, skeleton, slicing
+from avatar_steps import __version__, export, io, skeleton, slicing
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset
+from avatar_steps.errors import InputError
 from avatar_steps.pipeline import Options, run_pipeline, skeleton_or_fail
-from avatar_steps.steps import info, options_from_args
+from avatar_steps.steps import THRESHOLD, check_output, info, options_from_args
 from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, skeleton_metrics, summary
 from avatar_steps.steps.hull import add_hull_args
 from avatar_steps.steps.reference import add_reference_args
@@ -48,13 +50,54 @@ def write_reconstruction(out: Path, rec, options: Options) -> None:
     export.write_glb(out / rf.GLB, rec.glb)
 
 
+def dataset_inputs(ds: Dataset) -> dict:
+    """sha256 of every file of the dataset folder a reconstruction reads, by its path there:
+    dataset.yaml, cameras.json, each view's image and its given mask or background plate, and
+    the ground truth its metrics read."""
+    paths = [ds.meta_path] + [ds.root / n for n in ("cameras.json",) if (ds.root / n).is_file()]
+    for v in ds.view_ids:
+        paths += [ds.image_path(v), ds.mask_path(v) or ds.background_path(v)]
+    paths += [p for p in (ds.root / "gt" / "mesh.ply", ds.root / "gt" / "joints.json") if p.is_file()]
+    return {p.relative_to(ds.root).as_posix(): rf.sha256(p) for p in paths if p is not None}
+
+
 def cmd_reconstruct(args) -> None:
     """The whole pipeline in one process: masks, hull, slices, skeleton, aligned reference, the
-    avatar (paper's mapping or fit), its colour and glTF, and metrics, into OUT (docs/conventions.md)."""
+    avatar (paper's mapping or fit), its colour and glTF, and metrics, into OUT (docs/conventions.md).
+
+    OUT is written whole or not at all: into a temporary sibling, run.json last, then put in the
+    place of an earlier OUT (``runfolder.staged_run``), under a lock against a second process."""
     opts = options_from_args(args)
-    ds = Dataset(args.dataset)
     out = Path(args.out)
-    rec = run_pipeline(ds, opts, avatar=not args.no_avatar)
+    check_output(out, [args.dataset], sibling=True, replaces=rf.RUN_MARKERS)
+    ds = Dataset(args.dataset)
+    with rf.run_lock(out):
+        rec = run_pipeline(ds, opts, avatar=not args.no_avatar)
+        if isinstance(rec.skeleton, Exception):
+            sk = rec.skeleton
+            raise InputError(
+                f"(visual hull at {opts.resolution}^3)",
+                f"skeleton.{sk.part}",
+                f"{sk.expected}; nothing written (the hull and slices commands write what was found)",
+            )
+        inputs = dataset_inputs(ds)
+        with rf.staged_run(out) as tmp:
+            metrics = write_run(tmp, ds, rec, opts)
+            rf.write_run_info(
+                tmp,
+                {
+                    "command": "reconstruct",
+                    "version": __version__,
+                    "dataset": str(ds.root),
+                    "options": {**dataclasses.asdict(opts), "avatar": not args.no_avatar},
+                    "inputs": inputs,
+                },
+            )
+    info(f"{ds.name}: {len(rec.cameras)} views, {opts.resolution}^3 -> {out}; " + summary(metrics))
+
+
+def write_run(out: Path, ds: Dataset, rec, opts: Options) -> dict:
+    """The run's files and its metrics.json (measured on the files written) into ``out``."""
     timings = rec.timings
     t = time.perf_counter()
     write_reconstruction(out, rec, opts)
@@ -70,7 +113,7 @@ def cmd_reconstruct(args) -> None:
         {"timings_s": timings, "views": len(rec.cameras), "resolution": opts.resolution, "method": opts.method}
     )
     io.write_json(out / rf.METRICS, metrics)
-    info(f"{ds.name}: {len(rec.cameras)} views, {opts.resolution}^3 -> {out}; " + summary(metrics))
+    return metrics
 
 
 def add_parser(sub) -> None:
@@ -78,7 +121,7 @@ def add_parser(sub) -> None:
     p.add_argument("dataset")
     p.add_argument("out")
     add_hull_args(p)
-    p.add_argument("--threshold", type=float, default=None, help="colour difference threshold (Lab units)")
+    p.add_argument("--threshold", type=THRESHOLD, default=None, help="colour difference threshold (Lab units)")
     add_fit_args(p)
     add_paper_args(p, Options().refine)
     add_reference_args(p)

@@ -10,7 +10,7 @@ from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset
 from avatar_steps.errors import require
 from avatar_steps.pipeline import align_stage, aligned_info, check_reference
-from avatar_steps.steps import info, parse_shape
+from avatar_steps.steps import check_output, info, parse_shape, setting
 
 # The joints the alignment needs from skeleton.json.
 ALIGN_JOINTS = ("HumanoidRoot", "l_hip", "r_hip", "vl1", "head_top", "l_ankle", "r_ankle")
@@ -41,23 +41,26 @@ def cmd_align(args) -> None:
 def cmd_render_reference(args) -> None:
     """reference/<id>.npz (mask, part, depth, face, vertex) and <id>_parts.png for every view of a run."""
     run = Path(args.run)
+    out = Path(args.out) if args.out else run / rf.REFERENCE
+    check_output(out)
     V, F, parts = rf.read_aligned(run)
     cams = rf.read_cameras(run)
     t = time.perf_counter()
     views = reference.render_views(V, F, parts, cams)
     elapsed = time.perf_counter() - t
-    rf.write_reference_views(Path(args.out) if args.out else run / rf.REFERENCE, cams, views, elapsed)
+    rf.write_reference_views(out, cams, views, elapsed)
     info(f"rendered the aligned reference in {len(cams)} views ({elapsed / len(cams) * 1000:.1f} ms a view)")
 
 
 def cmd_reference_figure(args) -> None:
     """figures/subject_reference.png: subject and aligned reference side by side per view (figure 15)."""
     run = Path(args.run)
+    out = Path(args.out) if args.out else run / rf.FIGURES / "subject_reference.png"
+    check_output(out, [args.dataset], kind="file")
     ds = Dataset(args.dataset)
     cams = rf.read_cameras(run)
     subj = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in cams]
     refs = [io.read_image(run / rf.REFERENCE / f"{c.id}_parts.png") for c in cams]
-    out = Path(args.out) if args.out else run / rf.FIGURES / "subject_reference.png"
     with io.atomic_path(out) as tmp:
         figures.side_by_side(subj, refs, [c.id for c in cams], tmp, title=args.title or "subject and aligned reference")
     info(f"figure {out}")
@@ -65,7 +68,9 @@ def cmd_reference_figure(args) -> None:
 
 def add_reference_args(p) -> None:
     p.add_argument("--shape", default=None, help="the reference's phenotype: six comma-separated values in 0..1")
-    p.add_argument("--faces", type=int, default=None, help="decimate the reference to about this many triangles")
+    p.add_argument(
+        "--faces", type=setting("faces"), default=None, help="decimate the reference to about this many triangles"
+    )
 
 
 def add_parser(sub) -> None:

@@ -14,12 +14,14 @@ from avatar_steps.dataset import Dataset
 from avatar_steps.errors import require
 from avatar_steps.pipeline import DISPLACE_REFINE, Options, fit_stage, paper_stage, reference_of
 from avatar_steps.render import MeshRenderer
-from avatar_steps.steps import info
+from avatar_steps.steps import check_output, info, setting
 
 
 def cmd_divide(args) -> None:
     """parts/<id>.png: each subject silhouette divided into the reference's body parts (0 = off, k + 1 = part k)."""
     run = Path(args.run)
+    out = Path(args.out) if args.out else run / rf.PARTS
+    check_output(out)
     cams = rf.read_cameras(run)
     masks = rf.read_masks(run, cams)
     V, F, parts = rf.read_aligned(run)
@@ -27,7 +29,7 @@ def cmd_divide(args) -> None:
     t = time.perf_counter()
     maps = divide.subject_part_maps(cams, masks, hv, hf, divide.label_points(hv, V, parts))
     elapsed = time.perf_counter() - t
-    rf.write_part_maps(Path(args.out) if args.out else run / rf.PARTS, cams, maps, elapsed)
+    rf.write_part_maps(out, cams, maps, elapsed)
     info(f"divided {len(cams)} silhouettes into body parts in {elapsed:.2f} s")
 
 
@@ -126,9 +128,10 @@ def cmd_fit(args) -> None:
 def cmd_avatar_figures(args) -> None:
     """figures/parts_pair.png (figure 10), figures/avatar.png (figure 16), figures/error_map.png."""
     run = Path(args.run)
+    out = Path(args.out) if args.out else run / rf.FIGURES
+    check_output(out, [args.dataset])
     ds = Dataset(args.dataset)
     cams = rf.read_cameras(run)
-    out = Path(args.out) if args.out else run / rf.FIGURES
     name = args.title or run.name
     sub = rf.read_part_maps(run / rf.PARTS, cams)
     ref_parts, _ = rf.read_reference_views(run, cams)
@@ -183,13 +186,13 @@ def add_paper_args(p, refine: int) -> None:
     )
     p.add_argument(
         "--refine",
-        type=int,
+        type=setting("refine"),
         default=refine,
         help="iterations snapping the outline onto the silhouettes after the mapping (0: none)",
     )
     p.add_argument(
         "--smooth",
-        type=int,
+        type=setting("smooth"),
         default=d.smooth,
         help="Laplacian smoothing steps of the merged displacement, hands and feet moved as a whole "
         "(0: the paper's plain mean, every vertex on its own)",
@@ -206,10 +209,15 @@ def add_fit_args(p) -> None:
         help="the avatar's shape: the body model fitted to the silhouettes (default; the lower surface "
         "error on every synthetic set) or the paper's mapping (the better of paper and refined)",
     )
-    p.add_argument("--iterations", type=int, default=d.iterations, help="Levenberg-Marquardt iterations of the fit")
+    p.add_argument(
+        "--iterations",
+        type=setting("iterations"),
+        default=d.iterations,
+        help="Levenberg-Marquardt iterations of the fit",
+    )
     p.add_argument(
         "--freeform",
-        type=int,
+        type=setting("freeform"),
         default=d.freeform,
         help="iterations of the free-form refinement (Laplacian-regularised, inside the hull; 0: none)",
     )
