@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from avatar_steps import body, color, divide, fit, hull, mapping, reference, skeleton, slicing
+from avatar_steps import body, color, divide, fit, hull, mapping, reference, silhouette, skeleton, slicing
 from avatar_steps.dataset import Dataset, dataset_cameras, segment_params, segment_views, select_views, view_stubs
 from avatar_steps.errors import InputError
 from avatar_steps.export import JOINT_ORDER, SkinnedAvatar, hanim_parents, skin_weights
@@ -111,7 +111,9 @@ def check_reference(shape, faces) -> None:
 
 # ---------------------------------------------------------------- stages
 def carve(cams, masks, options: Options):
-    """The visual hull (``hull.Hull``) of the silhouettes; a bad set becomes an InputError."""
+    """The visual hull (``hull.Hull``) of the silhouettes; a bad set becomes an InputError, and
+    so does a subject too small in the images for the pose stage to read."""
+    silhouette.require_subject_size(cams, masks)
     try:
         return hull.visual_hull(
             cams,

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from avatar_steps.errors import InputError
+
 
 @dataclass(frozen=True)
 class SegmentParams:
@@ -102,3 +104,34 @@ def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15
     if hole_px > 0:
         out = remove_small_holes(out, max_size=hole_px)
     return out
+
+
+# A forearm is about 5 % of the body's height across; when the subject is too short in the
+# images the silhouettes merge the arms with the torso, and the skeleton that comes out can face
+# backwards with left and right swapped while looking complete. The subject's median height over the views (pixels) below which the pose stage cannot separate
+# the limbs: 80 px puts a forearm (about 5 % of the height) at 4 px across.
+MIN_SUBJECT_PX = 80
+
+
+def subject_heights_px(masks) -> list:
+    """Per view, the height (pixels) of the silhouette's bounding box (0 for an empty one)."""
+    out = []
+    for m in masks:
+        rows = np.flatnonzero(np.asarray(m).any(axis=1))
+        out.append(int(rows[-1] - rows[0] + 1) if rows.size else 0)
+    return out
+
+
+def require_subject_size(cams, masks, where="(silhouettes)") -> None:
+    """Refuse views whose subject is too small for the pose stage (median height, pixels)."""
+    heights = subject_heights_px(masks)
+    median = float(np.median(heights)) if heights else 0.0
+    if median < MIN_SUBJECT_PX:
+        small = min(range(len(heights)), key=heights.__getitem__)
+        raise InputError(
+            where,
+            "subject_height_px",
+            f"a subject at least {MIN_SUBJECT_PX} px tall in the images (median {median:.0f} px over "
+            f"{len(heights)} views, {heights[small]} px in view '{cams[small].id}'): move the cameras closer "
+            "or use larger images",
+        )

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from avatar_steps import __version__, export, io, skeleton, slicing
+from avatar_steps import __version__, export, io, plausibility, skeleton, slicing
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset
 from avatar_steps.errors import InputError
@@ -80,9 +80,10 @@ def cmd_reconstruct(args) -> None:
                 f"skeleton.{sk.part}",
                 f"{sk.expected}; nothing written (the hull and slices commands write what was found)",
             )
+        warnings = plausibility_warnings(rec, opts, strict=args.strict)
         inputs = dataset_inputs(ds)
         with rf.staged_run(out) as tmp:
-            metrics = write_run(tmp, ds, rec, opts)
+            metrics = write_run(tmp, ds, rec, opts, warnings)
             rf.write_run_info(
                 tmp,
                 {
@@ -96,7 +97,27 @@ def cmd_reconstruct(args) -> None:
     info(f"{ds.name}: {len(rec.cameras)} views, {opts.resolution}^3 -> {out}; " + summary(metrics))
 
 
-def write_run(out: Path, ds: Dataset, rec, opts: Options) -> dict:
+def plausibility_warnings(rec, opts: Options, strict: bool = False) -> list:
+    """The input check's predictions of a failure on these views and the views where the avatar
+    disagrees with the silhouettes (``avatar_steps.plausibility``), each on one stderr line;
+    with ``strict``, the first that predicts a failure refuses the run."""
+    warnings = plausibility.check_warnings(rec.cameras, rec.masks, opts.margin)
+    if rec.vertices is not None:
+        warnings += plausibility.avatar_warnings(rec.vertices, rec.aligned.faces, rec.cameras, rec.masks)
+    bad = [w for w in warnings if w["severity"] == "unusable"]
+    if strict and bad:
+        w = bad[0]
+        raise InputError(
+            f"(view {w['view']})" if w["view"] else "(views)",
+            f"plausibility.{w['code']}",
+            f"{w['message']}; nothing written (--strict)",
+        )
+    for w in warnings:
+        info(f"warning: {w['severity']}: {w['code']}" + (f" [{w['view']}]" if w["view"] else "") + f": {w['message']}")
+    return warnings
+
+
+def write_run(out: Path, ds: Dataset, rec, opts: Options, warnings=()) -> dict:
     """The run's files and its metrics.json (measured on the files written) into ``out``."""
     timings = rec.timings
     t = time.perf_counter()
@@ -112,6 +133,7 @@ def write_run(out: Path, ds: Dataset, rec, opts: Options) -> dict:
     metrics.update(
         {"timings_s": timings, "views": len(rec.cameras), "resolution": opts.resolution, "method": opts.method}
     )
+    metrics["warnings"] = list(warnings)
     io.write_json(out / rf.METRICS, metrics)
     return metrics
 
@@ -126,4 +148,10 @@ def add_parser(sub) -> None:
     add_paper_args(p, Options().refine)
     add_reference_args(p)
     p.add_argument("--no-avatar", action="store_true", help="stop after the skeleton (hull, slices, skeleton, metrics)")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse the run (exit 2, nothing written) when the input check predicts a failure on these views or "
+        "the avatar disagrees with a silhouette; otherwise these are warnings (stderr, metrics.json)",
+    )
     p.set_defaults(func=cmd_reconstruct)

@@ -1,0 +1,48 @@
+"""Plausibility of a reconstruction before it is reported as a success.
+
+Two kinds of evidence, both from the images, neither from a ground truth:
+
+- **Before the work**: the subject must be tall enough in the images for the slices to separate
+  its limbs (:func:`avatar_steps.silhouette.require_subject_size`, called by the hull stage).
+- **After the work**: the input check's criteria (:mod:`avatar_steps.check`) that predict a
+  failed reconstruction (a bad camera, a mask that disagrees with the others, a subject cut by
+  the frame) are run on the same views; and the avatar is projected into every view and
+  compared with the subject's silhouette. What they find becomes warnings in ``metrics.json``
+  and on stderr; ``reconstruct --strict`` refuses the run instead.
+"""
+
+from __future__ import annotations
+
+from avatar_steps import check, reference
+
+# A view whose avatar silhouette overlaps the subject's by less than this (IoU) is flagged: the
+# fitted and paper avatars of every synthetic and captured set are above 0.9 in every view.
+MIN_VIEW_IOU = 0.8
+
+
+def check_warnings(cams, masks, margin_px: int = 0) -> list:
+    """The input check's doubtful and unusable reasons on these views, as warning dicts."""
+    res = check.check_dataset(cams, masks, check.CHECK_RESOLUTION, margin_px, pose=False)
+    return [
+        {"code": r.code, "severity": r.severity, "view": r.view, "message": r.message}
+        for r in res.reasons
+        if r.severity in ("doubtful", "unusable")
+    ]
+
+
+def avatar_warnings(vertices, faces, cams, masks) -> list:
+    """Views where the avatar's silhouette disagrees with the subject's (IoU below MIN_VIEW_IOU)."""
+    out = []
+    for c, a, m in zip(cams, reference.silhouettes(vertices, faces, cams), masks):
+        iou = reference.silhouette_iou(a, m)
+        if iou < MIN_VIEW_IOU:
+            out.append(
+                {
+                    "code": "avatar_disagrees",
+                    "severity": "unusable",
+                    "view": c.id,
+                    "message": f"the avatar's silhouette overlaps the subject's by IoU {iou:.2f} "
+                    f"(at least {MIN_VIEW_IOU} expected)",
+                }
+            )
+    return out
