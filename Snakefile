@@ -7,10 +7,19 @@ min_version("9.0")
 configfile: "config/config.yaml"
 
 
-# One clear line for a bad config first (our validator), then Snakemake's, which fills defaults.
+# One clear line for a bad config first (our validator: the schema, and unique dataset names,
+# which common.smk keys its datasets by), exit status 2; then Snakemake's, which fills defaults.
+import sys
+
+from avatar_steps.errors import InputError
 from avatar_steps.io import validate as check_config
 
-check_config(config, "config.schema.yaml", "workflow config (config/*.yaml and --configfile)")
+try:
+    # FILE: the config files merged, --configfile first (it overrides config/config.yaml).
+    check_config(config, "config.schema.yaml", ", ".join(map(str, workflow.configfiles)) or "workflow config")
+except InputError as e:
+    print(f"error: {e}", file=sys.stderr)
+    sys.exit(2)
 validate(config, "workflow/schemas/config.schema.yaml")
 
 

@@ -7,6 +7,7 @@ and ``gt/``. This module reads it; the stage functions get arrays and cameras.
 
 from __future__ import annotations
 
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -15,7 +16,18 @@ from types import SimpleNamespace
 from avatar_steps import calibrate, silhouette
 from avatar_steps.cameras import Camera
 from avatar_steps.errors import InputError, require
-from avatar_steps.io import VIEW_ID, read_cameras, read_image, read_mask, read_yaml, validate
+from avatar_steps.io import (
+    VIEW_ID,
+    image_size,
+    read_cameras,
+    read_image,
+    read_json,
+    read_mask,
+    read_mesh,
+    read_yaml,
+    validate,
+)
+from avatar_steps.untrusted import key_text
 
 
 class Dataset:
@@ -30,16 +42,27 @@ class Dataset:
         self.name = self.meta["name"]
         self.view_ids = list(self.meta["views"])
         for i, v in enumerate(self.view_ids):
-            require(bool(VIEW_ID.match(str(v))), self.meta_path, f"views[{i}]", "letters, digits, '_' and '-'")
+            require(
+                isinstance(v, str) and bool(VIEW_ID.fullmatch(v)),
+                self.meta_path,
+                f"views[{i}]",
+                "letters, digits, '_' and '-'",
+            )
+        self._cameras = None
 
     def cameras(self) -> list[Camera]:
-        """The cameras of the listed views, in the order of ``dataset.yaml``."""
-        path = self.root / "cameras.json"
-        require(path.is_file(), path, "(file)", "cameras.json (a captured set without it needs a calibration first)")
-        by_id = {c.id: c for c in read_cameras(path)}
-        for v in self.view_ids:
-            require(v in by_id, path, "views", f"a camera for view '{v}' listed in dataset.yaml")
-        return [by_id[v] for v in self.view_ids]
+        """The cameras of the listed views, in the order of ``dataset.yaml``; cameras.json is
+        read and checked once per Dataset (view sizes, calibration and the stages share it)."""
+        if self._cameras is None:
+            path = self.root / "cameras.json"
+            require(
+                path.is_file(), path, "(file)", "cameras.json (a captured set without it needs a calibration first)"
+            )
+            by_id = {c.id: c for c in read_cameras(path)}
+            for v in self.view_ids:
+                require(v in by_id, path, "views", f"a camera for view '{v}' listed in dataset.yaml")
+            self._cameras = [by_id[v] for v in self.view_ids]
+        return list(self._cameras)
 
     def image_path(self, vid: str) -> Path:
         return _find_image(self.root / "images", vid)
@@ -91,9 +114,8 @@ def view_sizes(dataset: Dataset) -> list[tuple[str, int, int]]:
     )
     if "image_size" in tt:
         w, h = tt["image_size"]
-    else:
-        img = read_image(dataset.image_path(dataset.view_ids[0]), field="image")
-        h, w = img.shape[:2]
+    else:  # from the first image's header (it is decoded, and checked, when segmented)
+        w, h = image_size(dataset.image_path(dataset.view_ids[0]), field="image")
     return [(v, int(w), int(h)) for v in dataset.view_ids]
 
 
@@ -172,3 +194,36 @@ def segment_views(dataset: Dataset, cams, params, images: list | None = None):
     if images is not None:
         images.extend(img for img, _ in done)
     return [m for _, m in done]
+
+
+def check_ground_truth(ds: Dataset) -> None:
+    """Check the dataset's ``gt/`` files that exist, before a command that evaluates against
+    them writes anything: ``mesh.ply`` a mesh with faces, ``joints.json`` a ``joints`` object
+    of 3-vectors, ``cameras.json`` cameras, ``masks/<id>.png`` masks of the views' sizes.
+    Raises :class:`InputError` for the first that is unreadable or invalid; absent files are
+    fine (a captured set has no truth)."""
+    gt = ds.root / "gt"
+    if not gt.exists():
+        return
+    require(gt.is_dir(), gt, "(folder)", "a folder of ground truth (docs/conventions.md)")
+    if (gt / "mesh.ply").exists():
+        read_mesh(gt / "mesh.ply", field="ground truth")
+    p = gt / "joints.json"
+    if p.exists():
+        data = read_json(p)
+        joints = data.get("joints") if isinstance(data, dict) else None
+        require(isinstance(joints, dict) and joints, p, "joints", "an object of joint name -> [x, y, z]")
+        for name, xyz in joints.items():
+            ok = isinstance(xyz, list) and len(xyz) == 3
+            ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in xyz)
+            require(ok, p, f"joints.{key_text(name)}", "3 finite numbers [x, y, z]")
+    sizes = {}
+    if (gt / "cameras.json").exists():
+        sizes = {c.id: (c.width, c.height) for c in read_cameras(gt / "cameras.json")}
+    if (ds.root / "cameras.json").is_file():
+        sizes.update({c.id: (c.width, c.height) for c in ds.cameras()})
+    if (gt / "masks").exists():
+        for v in ds.view_ids:
+            m = gt / "masks" / f"{v}.png"
+            if m.exists():
+                read_mask(m, sizes.get(v), field="ground truth mask")

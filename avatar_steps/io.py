@@ -1,13 +1,17 @@
 """Reading and writing every file format of the project, at the edge.
 
 One loader per format. Every writer is atomic (a temporary name in the same
-folder, then ``os.replace``) so that a failed job leaves nothing half-written.
-Every loader turns bad input into :class:`~avatar_steps.errors.InputError`.
+folder, then ``os.replace``) and checks what it wrote before the rename, so that a
+failed job (a full disk) leaves nothing half-written and the old file in place.
+Every loader turns bad input into :class:`~avatar_steps.errors.InputError`, and
+bounds what it reads (the limits below) before it parses or decodes anything.
 """
 
 from __future__ import annotations
 
 import contextlib
+import functools
+import itertools
 import json
 import os
 import re
@@ -17,13 +21,29 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from avatar_steps import untrusted
 from avatar_steps.cameras import Camera
 from avatar_steps.errors import InputError, require
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SCHEMA_DIR = REPO_ROOT / "workflow" / "schemas"
-VIEW_ID = re.compile(r"^[A-Za-z0-9_-]+$")
+VIEW_ID = re.compile(r"[A-Za-z0-9_-]+")  # always with fullmatch: "$" would let a final newline through
 MAX_PIXELS = 64 * 10**6  # per view: 16 bytes a pixel while images, masks, depth and labels are held
+# What a reader accepts, checked before it parses (docs/reliability.md, "Limits").
+MAX_YAML_BYTES = 2**20  # dataset.yaml, synthetic specs, workflow configs: 1 MiB
+MAX_CAMERAS_BYTES = 16 * 2**20  # cameras.json: 16 MiB (some 20 000 cameras)
+MAX_JSON_BYTES = 64 * 2**20  # any other JSON (gt/joints.json, a run folder's files)
+MAX_DEPTH = 32  # nested lists and mappings in any JSON or YAML file
+MAX_YAML_VALUES = 10**6  # values of a YAML file with its aliases expanded
+MAX_IMAGE_BYTES = 2**30  # an image file (its pixels are bounded by MAX_PIXELS)
+MAX_MESH_BYTES = 2**30  # a PLY mesh
+MAX_ARRAY_ELEMENTS = 2**31  # an array of an .npz file (a 1024^3 hull is 2^30)
+FOCAL_RANGE = (1e-3, 1e3)  # fx, fy in units of the image's larger side
+MAX_PRINCIPAL_OFFSET = 10.0  # cx, cy at most this many image sizes from the image's centre
+
+
+def _write_failed(path, what: str, why: str = "") -> InputError:
+    return InputError(path, "(write)", f"{what} written in full (disk full or not writable?{' ' + why if why else ''})")
 
 
 # ---------------------------------------------------------------- atomic output
@@ -32,16 +52,26 @@ def atomic_path(path):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     Works for files and folders. The suffix is kept so that writers that
-    infer the format from the name (cv2, trimesh, numpy) still do.
+    infer the format from the name (cv2, trimesh, numpy) still do. A file that is
+    missing or empty after the writer, or an OSError (a full disk), is an
+    :class:`InputError` naming ``path``; the old ``path`` is then left as it was.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         yield tmp
+        if not tmp.is_dir() and (not tmp.is_file() or tmp.stat().st_size == 0):
+            raise _write_failed(path, "a file", "(nothing was written)")
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         os.replace(tmp, path)
+    except OSError as e:
+        raise _write_failed(path, "a file", f"({e.strerror or e})") from None
+    except InputError as e:  # a file inside a folder being written: name it where it would land
+        if not e.file.startswith(str(tmp) + os.sep):
+            raise
+        raise InputError(str(path) + e.file[len(str(tmp)) :], e.field, e.expected) from None
     finally:
         if tmp.is_dir():
             shutil.rmtree(tmp, ignore_errors=True)
@@ -49,9 +79,16 @@ def atomic_path(path):
             tmp.unlink()
 
 
+def _write_bytes(tmp: Path, data: bytes, path, what: str) -> None:
+    tmp.write_bytes(data)
+    if tmp.stat().st_size != len(data):
+        raise _write_failed(path, what)
+
+
 def write_json(path, data) -> None:
+    text = (json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n").encode()
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
+        _write_bytes(tmp, text, path, "a JSON file")
 
 
 def _jsonable(x):
@@ -70,25 +107,31 @@ def _jsonable(x):
     return x
 
 
-def write_png(path, image: np.ndarray) -> None:
-    """Write an RGB (H, W, 3) or grey (H, W) uint8 image."""
+def _imwrite(path, img: np.ndarray, what: str, params=()) -> None:
+    """cv2.imwrite through atomic_path, checked: its status, and the file decodes to the shape."""
     import cv2
 
+    with atomic_path(path) as tmp:
+        with untrusted.quiet_codecs():  # libpng's "Write Error" on a full disk
+            ok = cv2.imwrite(str(tmp), img, list(params))
+            back = cv2.imread(str(tmp), cv2.IMREAD_UNCHANGED) if ok else None
+        if back is None or back.shape != img.shape:
+            raise _write_failed(path, what)
+
+
+def write_png(path, image: np.ndarray) -> None:
+    """Write an RGB (H, W, 3) or grey (H, W) uint8 image."""
     img = np.ascontiguousarray(image)
     if img.ndim == 3:
-        img = img[..., ::-1]
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), img):
-            raise OSError(f"{path}: could not write image")
+        img = np.ascontiguousarray(img[..., ::-1])
+    _imwrite(path, img, "a PNG image")
 
 
 def write_jpeg(path, image: np.ndarray, quality: int = 90) -> None:
     """Write an RGB (H, W, 3) uint8 image as JPEG."""
     import cv2
 
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]):
-            raise OSError(f"{path}: could not write image")
+    _imwrite(path, np.ascontiguousarray(image[..., ::-1]), "a JPEG image", [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
 
 
 def write_ply(path, vertices, faces=None, colors=None, vertex_attributes=None) -> None:
@@ -108,110 +151,116 @@ def write_ply(path, vertices, faces=None, colors=None, vertex_attributes=None) -
             )
         for k, v in (vertex_attributes or {}).items():
             obj.vertex_attributes[k] = np.asarray(v)
+    data = obj.export(file_type="ply")
     with atomic_path(path) as tmp:
-        obj.export(str(tmp), file_type="ply")
+        _write_bytes(tmp, data, path, "a PLY mesh")
 
 
 # ---------------------------------------------------------------- validation
+@functools.cache
 def load_schema(name: str) -> dict:
     return yaml.safe_load((SCHEMA_DIR / name).read_text())
 
 
 def validate(data, schema_name: str, file) -> None:
-    """Validate against ``workflow/schemas/<schema_name>``; first error as one line."""
+    """Validate against ``workflow/schemas/<schema_name>``; first error as one line.
+
+    Before the schema: keys are text, nesting is bounded and (but in cameras.json, which
+    says which matrix) numbers are finite. After it, a workflow config's dataset names are
+    unique (a dict by name would keep only the last)."""
     import jsonschema
 
+    if schema_name != "cameras.schema.yaml":  # JSON (cameras.json) has text keys only
+        untrusted.check_values(data, file, "", 0, MAX_DEPTH)
     schema = load_schema(schema_name)
     validator = jsonschema.Draft202012Validator(schema)
-    errors = sorted(validator.iter_errors(data), key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path))))
+    # The shallowest of the first errors (a list of 300 000 wrong items has as many errors).
+    first = itertools.islice(validator.iter_errors(data), 1000)
+    errors = sorted(first, key=lambda e: (len(e.absolute_path), list(map(str, e.absolute_path))))
     if errors:
-        e = errors[0]
-        field = _field_name(e.absolute_path) or "(top level)"
-        if e.validator == "additionalProperties":
-            extra = sorted(set(e.instance) - set(e.schema.get("properties", {})))
-            raise InputError(
-                file,
-                ".".join([field] + extra[:1]) if field != "(top level)" else extra[0],
-                f"unknown field (allowed: {', '.join(sorted(e.schema.get('properties', {})))})",
-            )
-        if e.validator == "required":
-            missing = [r for r in e.validator_value if r not in e.instance]
-            name = missing[0] if missing else "?"
-            raise InputError(file, f"{field}.{name}" if field != "(top level)" else name, "required field is missing")
-        if e.validator == "oneOf" and all("required" in alt for alt in e.validator_value):
-            alts = " or ".join("+".join(alt["required"]) for alt in e.validator_value)
-            raise InputError(file, field, f"exactly one of: {alts}")
-        raise InputError(file, field, _short(e.message))
+        raise untrusted.schema_error(errors[0], file)
+    if schema_name == "config.schema.yaml":
+        names = {}
+        for i, d in enumerate(data["datasets"]):
+            if d["name"] in names:
+                raise InputError(
+                    file,
+                    f"datasets[{i}].name",
+                    f"unique dataset names ('{d['name']}' is datasets[{names[d['name']]}] too)",
+                )
+            names[d["name"]] = i
 
 
-def _field_name(path) -> str:
-    out = ""
-    for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-    return out
-
-
-def _short(msg: str) -> str:
-    msg = msg.replace("\n", " ")
-    return msg if len(msg) < 200 else msg[:197] + "..."
-
-
-def read_yaml(path) -> dict:
+# ---------------------------------------------------------------- JSON and YAML
+def read_yaml(path, max_bytes: int = MAX_YAML_BYTES) -> dict:
+    """A YAML mapping: at most ``max_bytes``, UTF-8, nesting and aliases bounded, unique keys."""
     path = Path(path)
-    require(path.is_file(), path, "(file)", "a readable YAML file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else "(file)"
-        raise InputError(path, where, f"valid YAML ({getattr(e, 'problem', 'parse error')})") from None
+    text = untrusted.utf8(untrusted.read_bytes(path, "YAML", max_bytes), path)
+    data = untrusted.load_yaml(text, path, MAX_DEPTH, MAX_YAML_VALUES)
     require(isinstance(data, dict), path, "(top level)", "a mapping")
     return data
 
 
-def read_json(path) -> dict:
+def read_json(path, max_bytes: int = MAX_JSON_BYTES):
+    """A JSON document: at most ``max_bytes``, UTF-8, nesting bounded (before parsing), unique keys."""
     path = Path(path)
-    require(path.is_file(), path, "(file)", "a readable JSON file")
+    data = untrusted.read_bytes(path, "JSON", max_bytes)
+    text = untrusted.utf8(data, path)
+    untrusted.json_depth(data, path, MAX_DEPTH)
     try:
-        return json.loads(path.read_text())
+        return json.loads(text, object_pairs_hook=untrusted.unique_keys)
     except json.JSONDecodeError as e:
         raise InputError(path, f"line {e.lineno}", f"valid JSON ({e.msg})") from None
+    except untrusted.DuplicateKey as e:
+        raise InputError(path, "(file)", str(e)) from None
+    except (ValueError, RecursionError) as e:  # a number of over 4300 digits
+        raise InputError(path, "(file)", f"valid JSON ({untrusted.short(e)})") from None
 
 
 # ---------------------------------------------------------------- cameras
 def read_cameras(path) -> list[Camera]:
-    """Load and check ``cameras.json``: schema, finite values, proper rotations."""
+    """Load and check ``cameras.json``: schema, finite and plausible values, proper rotations."""
     path = Path(path)
-    data = read_json(path)
+    data = read_json(path, MAX_CAMERAS_BYTES)
     validate(data, "cameras.schema.yaml", path)
     cams = []
     seen = set()
     for i, v in enumerate(data["views"]):
         f = f"views[{i}]"
+        require(bool(VIEW_ID.fullmatch(v["id"])), path, f"{f}.id", "letters, digits, '_' and '-'")
         K = np.asarray(v["K"], float)
         R = np.asarray(v["R"], float)
         t = np.asarray(v["t"], float)
+        w, h = int(v["width"]), int(v["height"])
         for name, a in (("K", K), ("R", R), ("t", t)):
             require(np.all(np.isfinite(a)), path, f"{f}.{name}", "finite numbers (found NaN or infinity)")
         require(K[0, 0] > 0 and K[1, 1] > 0, path, f"{f}.K", "positive focal lengths K[0][0], K[1][1]")
+        lo, hi = (r * max(w, h) for r in FOCAL_RANGE)
+        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        why = f"{FOCAL_RANGE[0]:g} to {FOCAL_RANGE[1]:g} times the larger side of {w}x{h}; found {fx:g}, {fy:g}"
+        require(lo <= fx <= hi and lo <= fy <= hi, path, f"{f}.K", f"focal lengths from {lo:g} to {hi:g} px ({why})")
+        off = MAX_PRINCIPAL_OFFSET
+        ok = abs(cx - (w - 1) / 2) <= off * w and abs(cy - (h - 1) / 2) <= off * h
+        require(
+            ok, path, f"{f}.K", f"a principal point within {off:g} image sizes of the centre (found {cx:g}, {cy:g})"
+        )
         require(np.allclose(K[2], [0, 0, 1]), path, f"{f}.K", "last row [0, 0, 1]")
         require(np.allclose(R @ R.T, np.eye(3), atol=1e-4), path, f"{f}.R", "an orthonormal rotation (R R^T = I)")
         require(abs(np.linalg.det(R) - 1) < 1e-4, path, f"{f}.R", "a proper rotation (det +1)")
         require(v["id"] not in seen, path, f"{f}.id", f"unique view ids ('{v['id']}' repeats)")
-        px = int(v["width"]) * int(v["height"])
         require(
-            px <= MAX_PIXELS,
+            w * h <= MAX_PIXELS,
             path,
             f"{f}.width",
             f"an image of at most {MAX_PIXELS // 10**6} megapixels (a "
-            f"{v['width']}x{v['height']} view needs {px * 16 / 2**30:.1f} GiB while the stages work on it)",
+            f"{w}x{h} view needs {w * h * 16 / 2**30:.1f} GiB while the stages work on it)",
         )
         seen.add(v["id"])
         dist = v.get("dist")
         if dist is not None:
             dist = np.asarray(dist, float)
             require(np.all(np.isfinite(dist)), path, f"{f}.dist", "finite numbers")
-        cams.append(Camera(v["id"], int(v["width"]), int(v["height"]), K, R, t, dist))
+        cams.append(Camera(v["id"], w, h, K, R, t, dist))
     return cams
 
 
@@ -230,43 +279,47 @@ def write_cameras(path, cams: list[Camera]) -> None:
 
 
 # ---------------------------------------------------------------- images
-def read_image(path, expect_size=None, field="image") -> np.ndarray:
-    """Read an RGB image (PNG or JPEG) as (H, W, 3) uint8; check its size."""
+def image_size(path, field="image") -> tuple[int, int]:
+    """(width, height) of a PNG or JPEG from its header, checked as :func:`untrusted.image_header`
+    does (whole, not corrupt, at most MAX_PIXELS), before anything is decoded."""
+    return untrusted.image_header(Path(path), field, MAX_IMAGE_BYTES, MAX_PIXELS)
+
+
+def _decode(path: Path, flags, expect_size, field: str) -> np.ndarray:
+    """Check the header (and the size against ``expect_size``), then decode quietly."""
     import cv2
 
-    path = Path(path)
-    require(path.is_file(), path, field, "an existing image file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    w, h = image_size(path, field)
+    if expect_size is not None:
+        ew, eh = expect_size
+        require((w, h) == (ew, eh), path, field, f"size {ew}x{eh} as in cameras.json (found {w}x{h})")
+    with untrusted.quiet_codecs():
+        img = cv2.imread(str(path), flags)
     require(img is not None, path, field, "a decodable PNG or JPEG image")
+    require(
+        img.shape[:2] == (h, w), path, field, f"size {w}x{h} as its header says (decoded {img.shape[1]}x{img.shape[0]})"
+    )
+    return img
+
+
+def read_image(path, expect_size=None, field="image") -> np.ndarray:
+    """Read an RGB image (PNG or JPEG) as (H, W, 3) uint8; check its size before decoding it."""
+    import cv2
+
+    img = _decode(Path(path), cv2.IMREAD_UNCHANGED, expect_size, field)
     if img.dtype != np.uint8:
         img = (img / 256).astype(np.uint8) if img.dtype == np.uint16 else img.astype(np.uint8)
     if img.ndim == 2:
         img = np.repeat(img[..., None], 3, axis=2)
     require(img.shape[2] in (3, 4), path, field, f"1, 3 or 4 channels (found {img.shape[2]})")
-    img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)
-    if expect_size is not None:
-        w, h = expect_size
-        require(
-            img.shape[:2] == (h, w),
-            path,
-            field,
-            f"size {w}x{h} as in cameras.json (found {img.shape[1]}x{img.shape[0]})",
-        )
-    return img
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB if img.shape[2] == 3 else cv2.COLOR_BGRA2RGB)
 
 
 def read_mask(path, expect_size=None, field="mask") -> np.ndarray:
     """Read a silhouette as (H, W) bool (foreground where the value is >= 128)."""
     import cv2
 
-    path = Path(path)
-    require(path.is_file(), path, field, "an existing mask file")
-    m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    require(m is not None, path, field, "a decodable PNG mask")
-    if expect_size is not None:
-        w, h = expect_size
-        require(m.shape == (h, w), path, field, f"size {w}x{h} as in cameras.json (found {m.shape[1]}x{m.shape[0]})")
-    return m >= 128
+    return _decode(Path(path), cv2.IMREAD_GRAYSCALE, expect_size, field) >= 128
 
 
 def write_mask(path, mask: np.ndarray) -> None:
@@ -286,6 +339,9 @@ def write_npz(path, **arrays) -> None:
                 info.compress_type = zipfile.ZIP_DEFLATED
                 with z.open(info, "w", force_zip64=True) as f:
                     np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
+        with zipfile.ZipFile(tmp) as z:  # its directory, at the end of the file, was written
+            if z.namelist() != [f"{name}.npy" for name in arrays]:
+                raise _write_failed(path, "an .npz archive")
 
 
 def write_hull(path, occupancy: np.ndarray, origin, voxel_size: float, **extra) -> None:
@@ -301,20 +357,21 @@ def write_hull(path, occupancy: np.ndarray, origin, voxel_size: float, **extra) 
 def read_hull(path):
     """Load ``hull.npz``: (occupancy bool [nx, ny, nz], origin (3,), voxel_size)."""
     path = Path(path)
-    require(path.is_file(), path, "(file)", "an existing hull.npz")
     try:
+        require(path.is_file(), path, "(file)", "an existing hull.npz")
+        untrusted.npz_headers(path, ("occupancy", "origin", "voxel_size"), MAX_ARRAY_ELEMENTS)
         with np.load(path) as z:
             occ = z["occupancy"].astype(bool)
             origin = np.asarray(z["origin"], float)
-            vs = float(z["voxel_size"])
-    except KeyError as e:
-        raise InputError(path, str(e).strip("'"), "present in hull.npz") from None
+            vs = np.asarray(z["voxel_size"], float)
+    except InputError:
+        raise
     except Exception:
         raise InputError(path, "(file)", "a readable .npz archive") from None
     require(occ.ndim == 3, path, "occupancy", "a 3D array [nx, ny, nz]")
     require(origin.shape == (3,) and np.all(np.isfinite(origin)), path, "origin", "3 finite numbers")
-    require(np.isfinite(vs) and vs > 0, path, "voxel_size", "a positive number")
-    return occ, origin, vs
+    require(vs.size == 1 and np.isfinite(vs).all() and vs.item() > 0, path, "voxel_size", "a positive number")
+    return occ, origin, float(vs.item())
 
 
 # ---------------------------------------------------------------- meshes
@@ -326,22 +383,29 @@ def read_mesh(path, field="mesh"):
     import trimesh
 
     path = Path(path)
-    require(path.is_file(), path, field, "an existing PLY mesh")
     try:
+        require(path.is_file(), path, field, "an existing PLY mesh")
+        size = path.stat().st_size
+        require(size <= MAX_MESH_BYTES, path, field, f"a PLY file of at most {untrusted.size_text(MAX_MESH_BYTES)}")
         m = trimesh.load(path, process=False, force="mesh")
+        V = np.asarray(m.vertices, np.float64)
+        F = np.asarray(m.faces, np.int64)
+    except InputError:
+        raise
     except Exception:
         raise InputError(path, field, "a readable PLY mesh") from None
-    V = np.asarray(m.vertices, np.float64)
-    F = np.asarray(m.faces, np.int64)
     require(len(V) > 0 and len(F) > 0, path, field, "a mesh with vertices and faces")
+    require(V.shape[1:] == (3,) and F.shape[1:] == (3,), path, field, "a triangle mesh (3D vertices)")
     require(bool(np.all(np.isfinite(V))), path, "vertices", "finite coordinates (found NaN or infinity)")
+    require(F.min() >= 0 and F.max() < len(V), path, "faces", f"vertex indices from 0 to {len(V) - 1}")
     colors = None
     if getattr(m.visual, "kind", None) == "vertex":
         colors = np.asarray(m.visual.vertex_colors)[:, :3].astype(np.uint8)
     attrs = {}
     raw = m.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
-    if raw is not None:
+    if raw is not None and raw.dtype.names:
         for name in raw.dtype.names:
             if name not in ("x", "y", "z", "red", "green", "blue", "alpha"):
                 attrs[name] = np.asarray(raw[name]).ravel()
+                require(len(attrs[name]) == len(V), path, name, f"one value per vertex ({len(V)})")
     return V, F, colors, attrs

@@ -309,7 +309,9 @@ def turntable_block(spec: Spec, ds: RenderedDataset) -> dict:
 
 def population_member(data: dict, member: int, path) -> dict:
     """The spec of subject ``member`` of a population spec (``population:`` block), drawn from
-    the population's seed: each range [lo, hi] uniformly, clothing colours per channel."""
+    the population's seed: each range [lo, hi] uniformly, clothing colours per channel. The
+    population block is validated first (``workflow/schemas/population.schema.yaml``)."""
+    io.validate(data, "population.schema.yaml", path)
     pop = data["population"]
     n = int(pop.get("count", 1))
     require(0 <= member < n, path, "population.count", f"a member from 0 to {n - 1} (got {member})")

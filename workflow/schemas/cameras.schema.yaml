@@ -1,6 +1,9 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 title: cameras.json (docs/conventions.md)
+# Unknown keys are errors, in the file and in each camera. Ids end with (?![\s\S]), the end of
+# the text: a "$" would also match before a final newline.
 type: object
+additionalProperties: false
 required: [views]
 properties:
   views:
@@ -8,9 +11,10 @@ properties:
     minItems: 1
     items:
       type: object
+      additionalProperties: false
       required: [id, width, height, K, R, t]
       properties:
-        id: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+        id: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
         width: {type: integer, minimum: 1, maximum: 16384}
         height: {type: integer, minimum: 1, maximum: 16384}
         K: {$ref: "#/$defs/mat3"}

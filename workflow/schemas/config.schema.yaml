@@ -12,7 +12,7 @@ properties:
       additionalProperties: false
       required: [name]
       properties:
-        name: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+        name: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
         spec: {type: string, description: a synthetic spec (datasets_synthetic/NAME.yaml)}
         path: {type: string, description: a dataset folder}
         views:

@@ -1,6 +1,9 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 title: dataset.yaml of a dataset folder (docs/conventions.md)
+# Unknown keys are errors (a misspelt `turntabel:` is not ignored). Ids end with (?![\s\S]), the
+# end of the text: a "$" would also match before a final newline.
 type: object
+additionalProperties: false
 required: [name, views]
 properties:
   name: {type: string, minLength: 1}
@@ -8,11 +11,12 @@ properties:
   views:
     type: array
     minItems: 1
-    items: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+    items: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
     uniqueItems: true
   notes: {type: string}
   turntable:
     type: object
+    additionalProperties: false
     required: [distance_m, camera_height_m, subject_height_m, angles_deg]
     properties:
       distance_m: {type: number, exclusiveMinimum: 0}

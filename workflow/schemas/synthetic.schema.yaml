@@ -11,7 +11,7 @@ $defs:
     maxItems: 3
   unit: {type: number, minimum: 0, maximum: 1}
 properties:
-  name: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+  name: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
   description: {type: string}
   seed: {type: integer, minimum: 0}
   subject:
@@ -43,7 +43,7 @@ properties:
         description: RGB 0..255 per group (skin, top, bottom, shoes) or per body part
         additionalProperties: false
         patternProperties:
-          "^(skin|top|bottom|shoes|head|neck|torso|[lr]_(upperarm|forearm|hand|thigh|shin|foot))$": {$ref: "#/$defs/rgb"}
+          "^(skin|top|bottom|shoes|head|neck|torso|[lr]_(upperarm|forearm|hand|thigh|shin|foot))(?![\\s\\S])": {$ref: "#/$defs/rgb"}
       texture: {type: number, minimum: 0, maximum: 1}
   cameras:
     type: object

@@ -1,0 +1,65 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: population spec (datasets_synthetic/population.yaml)
+description: >
+  A population of synthetic subjects drawn from a seed. Each member is a synthetic spec
+  (synthetic.schema.yaml) made of `base`, with its phenotype, pose and clothing drawn from
+  `ranges`; the member's spec is validated against synthetic.schema.yaml in turn.
+type: object
+additionalProperties: false
+required: [population]
+$defs:
+  range:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+  unit_range:
+    type: array
+    items: {type: number, minimum: 0, maximum: 1}
+    minItems: 2
+    maxItems: 2
+  rgb:
+    type: array
+    items: {type: number, minimum: 0, maximum: 255}
+    minItems: 3
+    maxItems: 3
+properties:
+  description: {type: string}
+  population:
+    type: object
+    additionalProperties: false
+    properties:
+      name: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
+      count: {type: integer, minimum: 1, maximum: 10000}
+      seed: {type: integer, minimum: 0}
+      base:
+        type: object
+        description: the spec every member starts from (everything of a synthetic spec but its name)
+      ranges:
+        type: object
+        additionalProperties: false
+        properties:
+          shape:
+            type: object
+            additionalProperties: false
+            properties:
+              gender: {$ref: "#/$defs/unit_range"}
+              age: {$ref: "#/$defs/unit_range"}
+              muscle: {$ref: "#/$defs/unit_range"}
+              weight: {$ref: "#/$defs/unit_range"}
+              height: {$ref: "#/$defs/unit_range"}
+              proportions: {$ref: "#/$defs/unit_range"}
+          arm_abduction_deg: {$ref: "#/$defs/range"}
+          elbow_deg: {$ref: "#/$defs/range"}
+          leg_abduction_deg: {$ref: "#/$defs/range"}
+          yaw_deg: {$ref: "#/$defs/range"}
+          clothing:
+            type: object
+            description: per group or body part, the lowest and the highest RGB
+            additionalProperties: false
+            patternProperties:
+              "^(skin|top|bottom|shoes|head|neck|torso|[lr]_(upperarm|forearm|hand|thigh|shin|foot))(?![\\s\\S])":
+                type: array
+                items: {$ref: "#/$defs/rgb"}
+                minItems: 2
+                maxItems: 2
