@@ -13,6 +13,8 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
+
 from avatar_steps import calibrate, silhouette
 from avatar_steps.cameras import Camera
 from avatar_steps.errors import InputError, require
@@ -148,6 +150,11 @@ def dataset_cameras(dataset: Dataset, masks=None):
     return cams, {"source": "turntable", **info}
 
 
+def is_grey(image) -> bool:
+    """Whether an (H, W, 3) image holds no colour (its three channels equal everywhere)."""
+    return bool(np.array_equal(image[..., 0], image[..., 1]) and np.array_equal(image[..., 1], image[..., 2]))
+
+
 def segment_views(dataset: Dataset, cams, params, images: list | None = None):
     """Silhouettes of the given views: the given masks when present, else background subtraction.
 
@@ -171,6 +178,13 @@ def segment_views(dataset: Dataset, cams, params, images: list | None = None):
                 f"a background plate for view '{c.id}' (or a given mask in masks/)",
             )
             plate = read_image(bp, size, field="background")
+            require(
+                is_grey(img) == is_grey(plate),
+                dataset.image_path(c.id),
+                "colour",
+                f"an image in {'grey' if is_grey(plate) else 'colour'} like its background plate {bp.name} (one is "
+                "grey, the other in colour: their difference would lose parts of the subject)",
+            )
             m = silhouette.segment(img, plate, params)
             src = dataset.image_path(c.id)
         require(

@@ -101,3 +101,22 @@ def test_avatar_disagreement(wolf):
     moved = gv + np.array([0.25, 0.0, 0.0])  # a quarter metre aside: the silhouettes disagree
     warnings = plausibility.avatar_warnings(moved, gf, cams, masks)
     assert [w["view"] for w in warnings] == [c.id for c in cams]
+
+
+def test_a_grey_image_against_a_colour_plate(wolf, tmp_path):
+    # The colour difference of a grey image with a colour plate loses the subject's head.
+    d = damage.copy_dataset(wolf, tmp_path / "ds")
+    f = d / "images" / "view_03.png"
+    cv2.imwrite(str(f), cv2.imread(str(f), cv2.IMREAD_GRAYSCALE))
+    before = digest(d)
+    rc, _, err = run_cli("reconstruct", d, tmp_path / "run", "--resolution", "64")
+    _one_line(rc, err, ["images/view_03.png", "colour", "background plate"])
+    assert not (tmp_path / "run").exists() and digest(d) == before
+
+
+def test_broken_ground_truth_is_refused_before_the_work(wolf, tmp_path):
+    d = damage.copy_dataset(wolf, tmp_path / "ds")
+    (d / "gt" / "joints.json").write_text('{"joints": {"l_hip": [0, 1]}}')
+    rc, _, err = run_cli("reconstruct", d, tmp_path / "run", "--resolution", "64")
+    _one_line(rc, err, ["gt/joints.json", "l_hip"])
+    assert not (tmp_path / "run").exists()

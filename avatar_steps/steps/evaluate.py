@@ -14,7 +14,7 @@ import numpy as np
 from avatar_steps import aggregate, calibrate, color, evaluate, io, reference, skeleton
 from avatar_steps import hull as hull_mod
 from avatar_steps import runfolder as rf
-from avatar_steps.dataset import Dataset
+from avatar_steps.dataset import Dataset, check_ground_truth
 from avatar_steps.errors import InputError, require
 from avatar_steps.steps import check_output, info, setting
 
@@ -180,6 +180,7 @@ def cmd_evaluate(args) -> None:
     if args.out:
         check_output(args.out, [args.dataset, args.heldout], kind="file")
     ds = Dataset(args.dataset)
+    check_ground_truth(ds)
     if (run / rf.FAILED).is_file():
         metrics = failed_metrics(run, ds)
         io.write_json(args.out or run / rf.METRICS, metrics)

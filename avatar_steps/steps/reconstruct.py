@@ -11,7 +11,7 @@ import numpy as np
 
 from avatar_steps import __version__, export, io, plausibility, skeleton, slicing
 from avatar_steps import runfolder as rf
-from avatar_steps.dataset import Dataset
+from avatar_steps.dataset import Dataset, check_ground_truth
 from avatar_steps.errors import InputError
 from avatar_steps.pipeline import Options, run_pipeline, skeleton_or_fail
 from avatar_steps.steps import THRESHOLD, check_output, info, options_from_args
@@ -71,6 +71,7 @@ def cmd_reconstruct(args) -> None:
     out = Path(args.out)
     check_output(out, [args.dataset], sibling=True, replaces=rf.RUN_MARKERS)
     ds = Dataset(args.dataset)
+    check_ground_truth(ds)  # before the work: its metrics read gt/ last
     with rf.run_lock(out):
         rec = run_pipeline(ds, opts, avatar=not args.no_avatar)
         if isinstance(rec.skeleton, Exception):
