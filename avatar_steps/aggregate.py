@@ -69,8 +69,10 @@ def write_table(rows: list, csv_path, md_path) -> None:
             "mpjpe_m",
             "fit_mpjpe_m",
             "aligned_silhouette_iou_mean",
+            "hull_surface_mean_m",
             "paper_surface_mean_m",
             "fit_surface_mean_m",
+            "body_surface_mean_m",
             "method",
             "surface_mean_m",
             "surface_p95_m",
@@ -99,19 +101,21 @@ def _fmt(v) -> str:
 def paper_table(rows: list, path) -> None:
     """The paper's Table 1 reproduced, beside the numbers obtained here."""
     lines = [
-        "| Model | Type | Images | Image size | Visual hull | hull IoU | MPJPE (cm) | surface mean (mm), paper's "
-        "method | surface mean (mm), fit | MPJPE fit (cm) | silhouette IoU | PSNR subject (dB) | time (s) |",
-        "|" + "---|" * 13,
+        "| Model | Type | Images | Image size | Visual hull | hull IoU | MPJPE (cm) | surface mean (mm), visual "
+        "hull | surface mean (mm), paper's method | surface mean (mm), fit | MPJPE fit (cm) | silhouette IoU | "
+        "PSNR subject (dB) | time (s) |",
+        "|" + "---|" * 14,
     ]
     for model, name, kind, views, size, hull in PAPER_TABLE:
         res = int(hull.split("x")[0])
         r = next((r for r in rows if r["dataset"] == name and r["views"] == views and r["resolution"] == res), None)
         if r is None:
-            vals = ["not run"] * 8
+            vals = ["not run"] * 9
         else:
             vals = [
                 _num(r.get("hull_iou")),
                 _num(r.get("mpjpe_m"), 100),
+                _num(r.get("hull_surface_mean_m"), 1000),
                 _num(r.get("paper_surface_mean_m"), 1000),
                 _num(r.get("fit_surface_mean_m"), 1000),
                 _num(r.get("fit_mpjpe_m"), 100),

@@ -212,8 +212,9 @@ def segment_views(dataset: Dataset, cams, params, images: list | None = None):
 
 def check_ground_truth(ds: Dataset) -> None:
     """Check the dataset's ``gt/`` files that exist, before a command that evaluates against
-    them writes anything: ``mesh.ply`` a mesh with faces, ``joints.json`` a ``joints`` object
-    of 3-vectors, ``cameras.json`` cameras, ``masks/<id>.png`` masks of the views' sizes.
+    them writes anything: ``mesh.ply`` (and ``body.ply``, the body under a clothed subject's
+    clothes) a mesh with faces, ``joints.json`` a ``joints`` object of 3-vectors,
+    ``cameras.json`` cameras, ``masks/<id>.png`` masks of the views' sizes.
     Raises :class:`InputError` for the first that is unreadable or invalid; absent files are
     fine (a captured set has no truth)."""
     gt = ds.root / "gt"
@@ -222,6 +223,8 @@ def check_ground_truth(ds: Dataset) -> None:
     require(gt.is_dir(), gt, "(folder)", "a folder of ground truth (docs/conventions.md)")
     if (gt / "mesh.ply").exists():
         read_mesh(gt / "mesh.ply", field="ground truth")
+    if (gt / "body.ply").exists():
+        read_mesh(gt / "body.ply", field="ground truth body")
     p = gt / "joints.json"
     if p.exists():
         data = read_json(p)

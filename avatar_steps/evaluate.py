@@ -11,6 +11,12 @@ import numpy as np
 
 from avatar_steps.hull import Grid
 
+# The hull's surface is measured on at most this many triangles (wolf's hull as carved up to
+# about 350^3): a finer marching-cubes mesh is first clustered (:func:`cluster_vertices`). Wolf,
+# 8 views, on 2 shared cores: 0.15 to 0.4 s from 64^3 to 512^3 (433 000 triangles, the mean moved
+# by 0.03 mm); 0.5 s for 1.7 million triangles, a 1024^3 hull's count (unclustered: 1.2 s).
+HULL_MAX_FACES = 200_000
+
 
 def voxelize_mesh(vertices: np.ndarray, faces: np.ndarray, grid: Grid) -> np.ndarray:
     """Occupancy (bool [nx, ny, nz]) of a closed mesh sampled at the grid's voxel centres."""
@@ -89,3 +95,28 @@ def surface_metrics(
         "surface_max_m": float(d.max()),
         "fscore_1cm": 2 * p * r / (p + r) if p + r > 0 else 0.0,
     }
+
+
+def cluster_vertices(vertices: np.ndarray, faces: np.ndarray, cell: float):
+    """A mesh simplified by vertex clustering: the vertices of each ``cell`` cube merged into
+    their mean, triangles that collapse dropped (deterministic; the cells in sorted order)."""
+    k = np.floor((vertices - vertices.min(0)) / cell).astype(np.int64)
+    n = k.max(0) + 1
+    _, inverse = np.unique((k[:, 0] * n[1] + k[:, 1]) * n[2] + k[:, 2], return_inverse=True)
+    counts = np.bincount(inverse)
+    V = np.stack([np.bincount(inverse, vertices[:, a]) for a in range(3)], axis=1) / counts[:, None]
+    f = inverse[faces]
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])
+    return V, f[keep]
+
+
+def hull_surface_metrics(vertices, faces, truth_vertices, truth_faces, max_faces: int = HULL_MAX_FACES) -> dict:
+    """``hull_surface_mean_m`` and ``hull_surface_p95_m``: the visual hull's marching-cubes surface
+    against the truth by :func:`surface_metrics`; a mesh of more than ``max_faces`` triangles is
+    clustered first, at a cell of its mean edge times sqrt(faces / max_faces), to about that many."""
+    V, F = np.asarray(vertices, float), np.asarray(faces, np.int64)
+    if len(F) > max_faces:
+        edge = float(np.linalg.norm(V[F[:, 1]] - V[F[:, 0]], axis=1).mean())
+        V, F = cluster_vertices(V, F, edge * np.sqrt(len(F) / max_faces))
+    m = surface_metrics(V, F, truth_vertices, truth_faces)
+    return {"hull_surface_mean_m": m["surface_mean_m"], "hull_surface_p95_m": m["surface_p95_m"]}

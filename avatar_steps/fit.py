@@ -78,6 +78,9 @@ class FitResult:
     cost: list = field(default_factory=list)  # [start, end] robust cost (pixels^2 / 2)
     evaluations: int = 0
     rms_px: float = 0.0  # rms of the data residuals at the end
+    # The fitted body in the avatar's topology (the decimated reference's, or the full mesh)
+    # before the free-form layer: set by :func:`fit_avatar`, None from :func:`fit_body` alone.
+    body_vertices: np.ndarray | None = None
 
 
 def sample_vertices(vertices: np.ndarray, spacing: float = SAMPLE_SPACING_M) -> np.ndarray:
@@ -357,7 +360,9 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
 
     Returns
     -------
-    (FitResult, vertices (N, 3), faces (F, 3), timings_s dict)
+    (FitResult, vertices (N, 3), faces (F, 3), timings_s dict): the vertices are the body after
+    the free-form layer; ``FitResult.body_vertices`` the same topology before it (the body model
+    at the fitted parameters).
     """
     t = time.perf_counter()
     fields = silhouette_fields(masks)  # one distance transform per mask, for the fit and the refinement
@@ -377,6 +382,7 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
         V, F = reference.follow(res.vertices), reference.faces
     else:
         V, F = res.vertices, body_mod.rig().faces
+    res.body_vertices = V  # refine_surface works on a copy
     t = time.perf_counter()
     if freeform > 0:
         V = refine_surface(V, F, cameras, masks, hull, freeform, fields=fields)

@@ -47,6 +47,7 @@ AVATAR_PAPER = "avatar_paper.ply"
 AVATAR_REFINED = "avatar_refined.ply"
 PAPER_INFO = "avatar_paper.json"
 AVATAR_FIT = "avatar_fit.ply"
+AVATAR_BODY = "avatar_body.ply"  # the fitted body model before the fit's free-form layer
 FIT_INFO = "fit.json"
 AVATAR_SHAPE = "avatar_shape.ply"
 SHAPE_INFO = "avatar_shape.json"
@@ -71,6 +72,7 @@ LATER_STAGES = (
     AVATAR_REFINED,
     PAPER_INFO,
     AVATAR_FIT,
+    AVATAR_BODY,
     FIT_INFO,
     AVATAR_SHAPE,
     SHAPE_INFO,
@@ -259,8 +261,12 @@ def write_candidate(run: Path, name: str, X, F, attrs: dict) -> None:
 
 
 def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
-    """avatar_fit.ply (grey, a part label per vertex) and fit.json (the fitted body's parameters)."""
+    """avatar_fit.ply (grey, a part label per vertex), avatar_body.ply (the same topology before the
+    free-form layer: ``res.body_vertices``) and fit.json (the fitted body's parameters)."""
     io.write_ply(run / AVATAR_FIT, V, F, colors=grey(len(V)), vertex_attributes={"part": parts.astype(np.int32)})
+    if res.body_vertices is not None:
+        B = res.body_vertices
+        io.write_ply(run / AVATAR_BODY, B, F, colors=grey(len(B)), vertex_attributes={"part": parts.astype(np.int32)})
     io.write_json(
         run / FIT_INFO,
         {

@@ -44,6 +44,33 @@ def hull_metrics(ds: Dataset, occ, origin, vs) -> dict:
     return evaluate.hull_scores(occ, truth)
 
 
+def hull_surface_metrics(run: Path, ds: Dataset | None) -> dict:
+    """``hull_surface_mean_m``, ``hull_surface_p95_m``: the hull's own surface (hull_mesh.ply)
+    against gt/mesh.ply, the baseline an avatar must beat (none without either)."""
+    gt = None if ds is None else ds.root / "gt" / "mesh.ply"
+    if gt is None or not gt.is_file() or not (run / rf.HULL_MESH).is_file():
+        return {}
+    hv, hf, _, _ = io.read_mesh(run / rf.HULL_MESH, field="hull mesh")
+    gv, gf, _, _ = io.read_mesh(gt, field="ground truth")
+    return evaluate.hull_surface_metrics(hv, hf, gv, gf)
+
+
+def body_metrics(run: Path, ds: Dataset | None) -> dict:
+    """Where gt/body.ply holds the body under the clothes: the fitted body before the free-form
+    layer (avatar_body.ply) against it, ``body_surface_mean_m`` and ``_p95_m``, and its joints
+    against gt/joints.json, ``body_mpjpe_m`` (the same as ``fit_mpjpe_m``)."""
+    gt = None if ds is None else ds.root / "gt" / "body.ply"
+    if gt is None or not gt.is_file() or not (run / rf.AVATAR_BODY).is_file():
+        return {}
+    bv, bf, _, _ = io.read_mesh(gt, field="ground truth body")
+    av, af, _, _ = io.read_mesh(run / rf.AVATAR_BODY, field="fitted body")
+    m = evaluate.surface_metrics(av, af, bv, bf)
+    out = {"body_surface_mean_m": m["surface_mean_m"], "body_surface_p95_m": m["surface_p95_m"]}
+    if (ds.root / "gt" / "joints.json").is_file() and (run / rf.FIT_INFO).is_file():
+        out["body_mpjpe_m"] = skeleton_metrics(ds, io.read_json(run / rf.FIT_INFO)["joints"]).get("mpjpe_m")
+    return out
+
+
 def skeleton_metrics(ds: Dataset, joints: dict) -> dict:
     """``mpjpe_m`` over the 14 evaluation joints and ``joint_errors_m`` against gt/joints.json."""
     p = ds.root / "gt" / "joints.json"
@@ -120,6 +147,7 @@ def avatar_metrics(run: Path, ds: Dataset | None) -> dict:
         out["method"] = io.read_json(run / rf.SHAPE_INFO).get("method", "")
     if ds is not None and (ds.root / "gt" / "joints.json").is_file() and (run / rf.FIT_INFO).is_file():
         out["fit_mpjpe_m"] = skeleton_metrics(ds, io.read_json(run / rf.FIT_INFO)["joints"]).get("mpjpe_m")
+    out.update(body_metrics(run, ds))
     if C is not None and ds is not None and all(ds.background_path(c.id) for c in cams):
         out.update(image_metrics("input", V, F, C, cams, ds, masks))
     return out
@@ -167,6 +195,7 @@ def failed_metrics(run: Path, ds: Dataset) -> dict:
     try:
         occ, origin, vs = io.read_hull(run / rf.HULL)
         metrics.update(hull_metrics(ds, occ, origin, vs))
+        metrics.update(hull_surface_metrics(run, ds))
     except InputError:
         pass
     metrics["timings_s"] = {}
@@ -193,6 +222,7 @@ def cmd_evaluate(args) -> None:
             timings[stage] = io.read_json(run / name).get("elapsed_s")
     t = time.perf_counter()
     metrics = hull_metrics(ds, occ, origin, vs)
+    metrics.update(hull_surface_metrics(run, ds))
     if (run / rf.SKELETON).is_file():
         metrics.update(skeleton_metrics(ds, io.read_json(run / rf.SKELETON)["joints"]))
     metrics.update(reference_metrics(run, ds))

@@ -15,7 +15,7 @@ from avatar_steps.dataset import Dataset, check_ground_truth
 from avatar_steps.errors import InputError
 from avatar_steps.pipeline import Options, run_pipeline, skeleton_or_fail
 from avatar_steps.steps import THRESHOLD, check_output, info, options_from_args
-from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, skeleton_metrics, summary
+from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, hull_surface_metrics, skeleton_metrics, summary
 from avatar_steps.steps.hull import add_hull_args
 from avatar_steps.steps.reference import add_reference_args
 from avatar_steps.steps.reshape import add_fit_args, add_paper_args
@@ -57,7 +57,7 @@ def dataset_inputs(ds: Dataset) -> dict:
     paths = [ds.meta_path] + [ds.root / n for n in ("cameras.json",) if (ds.root / n).is_file()]
     for v in ds.view_ids:
         paths += [ds.image_path(v), ds.mask_path(v) or ds.background_path(v)]
-    paths += [p for p in (ds.root / "gt" / "mesh.ply", ds.root / "gt" / "joints.json") if p.is_file()]
+    paths += [p for p in (ds.root / "gt" / n for n in ("mesh.ply", "body.ply", "joints.json")) if p.is_file()]
     return {p.relative_to(ds.root).as_posix(): rf.sha256(p) for p in paths if p is not None}
 
 
@@ -127,6 +127,7 @@ def write_run(out: Path, ds: Dataset, rec, opts: Options, warnings=()) -> dict:
     t = time.perf_counter()
     h = rec.hull
     metrics = hull_metrics(ds, h.occupancy, h.grid.origin, h.grid.voxel_size)
+    metrics.update(hull_surface_metrics(out, ds))
     metrics.update(skeleton_metrics(ds, skeleton.skeleton_to_json(rec.skeleton)["joints"]))
     if rec.aligned is not None:
         metrics.update(avatar_metrics(out, ds))

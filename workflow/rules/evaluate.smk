@@ -16,6 +16,7 @@ rule evaluate:
         heldout=heldout_input,
         # Everything the metrics read (the whole run folder).
         masks=rules.visual_hull.output.masks,
+        hull_mesh=rules.visual_hull.output.mesh,
         slices=rules.slice_moments.output.slices,
         aligned=rules.align_reference.output.aligned,
         aligned_info=rules.align_reference.output.info,
@@ -24,6 +25,7 @@ rule evaluate:
         refined=rules.displace.output.refined,
         paper_info=rules.displace.output.info,
         fit=rules.fit_body.output.fit,
+        body=rules.fit_body.output.body,
         fit_info=rules.fit_body.output.info,
         choice=rules.fit_body.output.choice,
         color_info=rules.color.output.info,

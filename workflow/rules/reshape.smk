@@ -63,6 +63,7 @@ rule fit_body:
         paper_avatars=[rules.displace.output.paper, rules.displace.output.refined],
     output:
         fit=run_file(rf.AVATAR_FIT),
+        body=run_file(rf.AVATAR_BODY),  # the fitted body before the free-form layer
         info=run_file(rf.FIT_INFO),
         shape=run_file(rf.AVATAR_SHAPE),
         choice=run_file(rf.SHAPE_INFO),
