@@ -254,8 +254,12 @@ def test_ctrl_c_during_reconstruct(ds, good_run, tmp_path):
     cmd = [sys.executable, "-m", "avatar_steps", "reconstruct", str(ds), str(run), "--resolution", "64", *QUICK]
     p = subprocess.Popen(cmd, cwd=REPO, stderr=subprocess.PIPE, text=True)
     t0 = time.time()
-    while not list(tmp_path.glob(".run.tmp-*")) and p.poll() is None and time.time() - t0 < 60:
-        time.sleep(0.01)  # until the run is being written: its temporary folder is there
+    # Until the run holds its lock (taken before the work: the hull, the skeleton, the fit and the
+    # check's criteria remain, seconds of work), then a little more: Ctrl-C lands in the work.
+    # (Waiting for the temporary folder raced with the end of the run on a loaded machine.)
+    while not (tmp_path / ".run.lock").exists() and p.poll() is None and time.time() - t0 < 60:
+        time.sleep(0.01)
+    time.sleep(0.3)
     p.send_signal(signal.SIGINT)
     err = p.communicate()[1]
     assert p.returncode == 130 and err.strip() == "interrupted", err[-2000:]
