@@ -85,8 +85,10 @@ def skin_weights(map_faces=None, map_bary=None, k: int = 4) -> tuple[np.ndarray,
         J = np.einsum("nk,nkj->nj", map_bary, J[tri])
     top = np.argsort(-J, axis=1)[:, :k]
     w = np.take_along_axis(J, top, axis=1)
-    w = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-12)
-    return top.astype(np.uint16), w.astype(np.float32)
+    w = (w / np.maximum(w.sum(axis=1, keepdims=True), 1e-12)).astype(np.float32)
+    # glTF: a joint index whose weight is zero should be 0 (validators warn otherwise).
+    top[w == 0] = 0
+    return top.astype(np.uint16), w
 
 
 @dataclass

@@ -1,10 +1,13 @@
 """Colour, the skinned glTF and the held-out views, through the real commands on wolf."""
 
 import json
+import os
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
-from conftest import WOLF_SPEC, run_cli
+from conftest import REPO, WOLF_SPEC, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -105,3 +108,23 @@ def test_animate_command(wolf_run, tmp_path):
     assert img is not None and img.shape[0] > 300
     rc, _, err = run_cli("animate", run / "nothing.glb", tmp_path / "x.png")
     assert rc == 2 and "nothing.glb" in err
+
+
+VALIDATOR = REPO / ".venv" / "node" / "node_modules" / "gltf-validator"
+
+
+def test_the_khronos_validator_passes_the_avatar(wolf_run):
+    """The real client: the Khronos glTF Validator (npm, installed by make setup) on avatar.glb."""
+    if shutil.which("node") is None or not VALIDATOR.is_dir():
+        pytest.skip("node or the glTF Validator is missing (make setup installs it where npm is present)")
+    run, _ = wolf_run
+    out = subprocess.run(
+        ["node", str(REPO / "workflow" / "node" / "validate_gltf.js"), str(run / "avatar.glb")],
+        env={**os.environ, "NODE_PATH": str(VALIDATOR.parent)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["errors"] == 0 and report["warnings"] == 0, report

@@ -47,3 +47,23 @@ if [ ! -f "$ANNY_DIR/.complete" ]; then
   rm -rf "$tmp"
   touch "$ANNY_DIR/.complete"
 fi
+
+# 4. The real clients the tests check the exports with (the Khronos glTF Validator), from npm,
+#    pinned in workflow/node/package.json; skipped, with a line, where npm is missing (the tests
+#    that need them then skip and say why).
+NODE_DIR="$VENV/node"
+node_want=$(sha256sum workflow/node/package.json | cut -d' ' -f1)
+if command -v npm >/dev/null 2>&1; then
+  if [ ! -f "$NODE_DIR/.package.sha" ] || [ "$(cat "$NODE_DIR/.package.sha")" != "$node_want" ]; then
+    echo "setup: installing the glTF Validator (npm) into $NODE_DIR"
+    mkdir -p "$NODE_DIR"
+    cp workflow/node/package.json "$NODE_DIR/package.json"
+    if npm install --silent --no-audit --no-fund --prefix "$NODE_DIR" >/dev/null 2>&1; then
+      echo "$node_want" > "$NODE_DIR/.package.sha"
+    else
+      echo "setup: npm could not install the glTF Validator; its tests will be skipped"
+    fi
+  fi
+else
+  echo "setup: npm not found: the glTF Validator is not installed and its tests will be skipped"
+fi
