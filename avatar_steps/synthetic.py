@@ -1,6 +1,7 @@
 """Synthetic datasets: a spec (``datasets_synthetic/NAME.yaml``) rendered into a dataset folder.
 
 The subject is the Anny body, posed and dressed with a colour per body region,
+optionally clothed in garments and hair as geometry (:mod:`avatar_steps.garments`),
 lit by one directional light plus ambient, over a procedural background; the
 plate of each view is the same background with its own sensor noise. All
 randomness comes from the spec's seed, so a spec renders to the same bytes.
@@ -8,12 +9,13 @@ randomness comes from the spec's seed, so a spec renders to the same bytes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from avatar_steps import body as body_mod
+from avatar_steps import garments as garments_mod
 from avatar_steps import io
 from avatar_steps.cameras import Camera, turntable_cameras
 from avatar_steps.errors import require
@@ -48,6 +50,7 @@ class Spec:
     capture: dict | None = None  # captured-style rendering (see :func:`render_spec`)
     nominal: list | None = None  # the turntable's nominal cameras (what a user would measure)
     target_height_m: float = 0.85
+    garments: list = field(default_factory=list)  # garments.parse_garments's, inside out
 
 
 def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
@@ -132,6 +135,7 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
         capture=capture,
         nominal=nominal,
         target_height_m=float(cam.get("target_height_m", 0.85)),
+        garments=garments_mod.parse_garments(subj.get("garments", []), path),
     )
 
 
@@ -196,6 +200,22 @@ class RenderedDataset:
     masks: list
     body: body_mod.Body
     colors: np.ndarray
+    clothed: garments_mod.Clothed | None = None  # the outer surface the cameras see, when clothed
+
+
+def dress_body(spec: Spec, b: body_mod.Body, colors: np.ndarray):
+    """The clothed outer surface of a spec's body, and the body and surface lifted so that the
+    lowest point (the soles of shoes) stands on the floor. The garments' texture has its own
+    seeded stream, so that garments leave every other draw of the spec as it was."""
+    clothed = garments_mod.dress(b, spec.garments, colors, np.random.default_rng([spec.seed, 3]))
+    lift = max(0.0, -float(clothed.vertices[:, 1].min()))
+    if lift > 0:
+        up = np.array([0.0, lift, 0.0])
+        T = b.bone_transforms.copy()
+        T[:, :3, 3] += up
+        b = replace(b, vertices=b.vertices + up, joints={k: v + up for k, v in b.joints.items()}, bone_transforms=T)
+        clothed = replace(clothed, vertices=clothed.vertices + up)
+    return b, clothed
 
 
 def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
@@ -206,18 +226,23 @@ def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
     rng = np.random.default_rng(spec.seed)
     b = body_mod.make_body(spec.shape, spec.pose, spec.yaw_deg)
     colors = vertex_colors(b.parts, spec.clothing, spec.texture, rng)
+    clothed = None
+    if spec.garments:
+        b, clothed = dress_body(spec, b, colors)
     if spec.heldout:  # the same subject, its own noise
         rng = np.random.default_rng([spec.seed, 1])
-    r = MeshRenderer(b.vertices, b.faces, colors, b.parts)
+    # What the cameras see: the body, or the clothed surface over it.
+    seen = b if clothed is None else clothed
+    r = MeshRenderer(seen.vertices, seen.faces, colors if clothed is None else clothed.colors, seen.parts)
     cap = spec.capture or {}
     shadow = None
     if cap.get("shadow", 0) > 0:
         # The body flattened onto the floor along the light: its soft shadow.
         L = np.asarray(spec.light_dir, float)
         L = L / np.linalg.norm(L)
-        flat = b.vertices - np.outer(b.vertices[:, 1] / max(L[1], 0.2), L)
+        flat = seen.vertices - np.outer(seen.vertices[:, 1] / max(L[1], 0.2), L)
         flat[:, 1] = 0.001
-        shadow = MeshRenderer(flat, b.faces)
+        shadow = MeshRenderer(flat, seen.faces)
     images, plates, masks = [], [], []
     views = spec.cameras
     if progress:
@@ -246,7 +271,7 @@ def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
     r.release()
     if shadow is not None:
         shadow.release()
-    return RenderedDataset(spec.cameras, images, plates, masks, b, colors)
+    return RenderedDataset(spec.cameras, images, plates, masks, b, colors, clothed)
 
 
 def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) -> None:
@@ -279,11 +304,17 @@ def write_dataset(ds: RenderedDataset, spec: Spec, out: Path, spec_path=None) ->
                 io.write_png(tmp / "images" / f"{c.id}.png", img)
                 io.write_png(tmp / "backgrounds" / f"{c.id}.png", plate)
             io.write_mask(tmp / "gt" / "masks" / f"{c.id}.png", m)
-        io.write_ply(
-            tmp / "gt" / "mesh.ply", ds.body.vertices, ds.body.faces, colors=np.rint(ds.colors * 255).astype(np.uint8)
-        )
+        body_rgb = np.rint(ds.colors * 255).astype(np.uint8)
+        if ds.clothed is None:
+            io.write_ply(tmp / "gt" / "mesh.ply", ds.body.vertices, ds.body.faces, colors=body_rgb)
+            io.write_json(tmp / "gt" / "parts.json", {"parts": list(body_mod.PARTS), "labels": ds.body.parts})
+        else:  # mesh.ply the clothed surface the cameras see, body.ply the body under it
+            c = ds.clothed
+            io.write_ply(tmp / "gt" / "mesh.ply", c.vertices, c.faces, colors=np.rint(c.colors * 255).astype(np.uint8))
+            io.write_ply(tmp / "gt" / "body.ply", ds.body.vertices, ds.body.faces, colors=body_rgb)
+            parts = {"parts": list(body_mod.PARTS), "labels": c.parts, "garments": c.names, "vertex_garment": c.garment}
+            io.write_json(tmp / "gt" / "parts.json", parts)
         io.write_json(tmp / "gt" / "joints.json", {"joints": ds.body.joints})
-        io.write_json(tmp / "gt" / "parts.json", {"parts": list(body_mod.PARTS), "labels": ds.body.parts})
         io.write_cameras(tmp / "gt" / "cameras.json", ds.cameras)
 
 
@@ -339,5 +370,40 @@ def population_member(data: dict, member: int, path) -> dict:
     }
     subj["yaw_deg"] = draw(R.get("yaw_deg", [0, 0]))
     subj["clothing"] = {k: [float(rng.uniform(lo, hi)) for lo, hi in zip(*v)] for k, v in R.get("clothing", {}).items()}
+    outfit = draw_outfit(pop.get("outfits"), np.random.default_rng([int(pop.get("seed", 0)), member, 7]))
+    if outfit:  # the body beneath shows where no garment covers it: skin, but for painted shoes
+        skin = subj["clothing"].get("skin", DEFAULT_CLOTHING["skin"])
+        subj["clothing"] = {**subj["clothing"], "top": list(skin), "bottom": list(skin)}
+        subj["garments"] = outfit
     spec["subject"] = subj
     return spec
+
+
+def draw_outfit(outfits: dict | None, rng: np.random.Generator) -> list:
+    """A member's garments from a population's ``outfits`` block, drawn from the member's own
+    stream (so that members without garments are drawn as before the block existed): with
+    probability ``clothed`` one of the ``choices`` (uniformly), each of its garments with its
+    ``probability`` (1 by default); in a garment, a [lo, hi] pair is drawn uniformly, a pair of
+    colours as one point on the line between them, a list of words is a choice, a mapping item
+    by item. A clothed member's body is painted skin where no garment covers it (top, bottom)."""
+    if not outfits or not outfits.get("choices") or rng.random() >= float(outfits.get("clothed", 0.5)):
+        return []
+    choice = outfits["choices"][int(rng.integers(len(outfits["choices"])))]
+    out = []
+    for g in choice:
+        if rng.random() < float(g.get("probability", 1.0)):
+            out.append({k: _draw(v, rng) for k, v in g.items() if k != "probability"})
+    return out
+
+
+def _draw(v, rng: np.random.Generator):
+    if isinstance(v, dict):
+        return {k: _draw(x, rng) for k, x in v.items()}
+    if isinstance(v, list) and len(v) == 2 and all(isinstance(x, list) for x in v):
+        t = float(rng.random())  # a colour between the two: one share for the three channels
+        return [float(lo + t * (hi - lo)) for lo, hi in zip(*v)]
+    if isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v):
+        return float(rng.uniform(v[0], v[1]))
+    if isinstance(v, list) and v and all(isinstance(x, str) for x in v):
+        return v[int(rng.integers(len(v)))]
+    return v

@@ -3,7 +3,8 @@ title: population spec (datasets_synthetic/population.yaml)
 description: >
   A population of synthetic subjects drawn from a seed. Each member is a synthetic spec
   (synthetic.schema.yaml) made of `base`, with its phenotype, pose and clothing drawn from
-  `ranges`; the member's spec is validated against synthetic.schema.yaml in turn.
+  `ranges` and, for some, garments from `outfits`; the member's spec is validated against
+  synthetic.schema.yaml in turn.
 type: object
 additionalProperties: false
 required: [population]
@@ -23,6 +24,16 @@ $defs:
     items: {type: number, minimum: 0, maximum: 255}
     minItems: 3
     maxItems: 3
+  garment_draw:
+    type: object
+    description: >
+      a garment of synthetic.schema.yaml's (kind, color, texture, the kind's parameters) whose
+      numbers may be [lo, hi] ranges, whose colour may be a pair of RGB (lowest, highest), whose
+      words may be lists to choose from; `probability` (0..1, default 1) that a member wears it
+    required: [kind]
+    properties:
+      kind: {enum: [jacket, shirt, trousers, skirt, dress, hair, shoes]}
+      probability: {type: number, minimum: 0, maximum: 1}
 properties:
   description: {type: string}
   population:
@@ -32,6 +43,21 @@ properties:
       name: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
       count: {type: integer, minimum: 1, maximum: 10000}
       seed: {type: integer, minimum: 0}
+      outfits:
+        type: object
+        additionalProperties: false
+        description: >
+          garments for some members, drawn from each member's own stream ([seed, member, 7]), so
+          that a member drawn without garments is the member it was without this block
+        properties:
+          clothed: {type: number, minimum: 0, maximum: 1, description: "the share of members clothed (0.5 by default)"}
+          choices:
+            type: array
+            description: the outfits; a clothed member wears one, drawn uniformly
+            items:
+              type: array
+              maxItems: 7
+              items: {$ref: "#/$defs/garment_draw"}
       base:
         type: object
         description: the spec every member starts from (everything of a synthetic spec but its name)

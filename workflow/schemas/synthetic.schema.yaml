@@ -10,6 +10,87 @@ $defs:
     minItems: 3
     maxItems: 3
   unit: {type: number, minimum: 0, maximum: 1}
+  thickness: {type: number, minimum: 0.002, maximum: 0.1, description: "metres off the body"}
+  sleeves: {enum: [none, short, long], description: "none, to the middle of the upper arm, to the wrist"}
+  hem_height: {type: number, minimum: 0.05, maximum: 1.2, description: "the hem's height above the floor, metres"}
+  garment:
+    type: object
+    description: >
+      a garment as geometry over the body (docs/method.md, "Clothed subjects"): its kind, its own
+      colour (RGB 0..255) and texture amplitude (as the subject's), and the kind's parameters
+    required: [kind]
+    properties:
+      kind: {enum: [jacket, shirt, trousers, skirt, dress, hair, shoes]}
+    allOf:
+      - if: {properties: {kind: {enum: [jacket, shirt]}}}
+        then:
+          additionalProperties: false
+          properties:
+            kind: true
+            color: {$ref: "#/$defs/rgb"}
+            texture: {$ref: "#/$defs/unit"}
+            thickness_m: {$ref: "#/$defs/thickness"}
+            sleeves: {$ref: "#/$defs/sleeves"}
+            hem_m: {type: number, minimum: -0.3, maximum: 0.6, description: "how far below the crotch the hem reaches (negative: above it), metres"}
+      - if: {properties: {kind: {const: trousers}}}
+        then:
+          additionalProperties: false
+          properties:
+            kind: true
+            color: {$ref: "#/$defs/rgb"}
+            texture: {$ref: "#/$defs/unit"}
+            thickness_m: {$ref: "#/$defs/thickness"}
+            flare_m: {type: number, minimum: 0, maximum: 0.1, description: "extra at the ankles, growing linearly from the knee down"}
+      - if: {properties: {kind: {const: skirt}}}
+        then:
+          additionalProperties: false
+          properties:
+            kind: true
+            color: {$ref: "#/$defs/rgb"}
+            texture: {$ref: "#/$defs/unit"}
+            thickness_m: {$ref: "#/$defs/thickness"}
+            hem_height_m: {$ref: "#/$defs/hem_height"}
+      - if: {properties: {kind: {const: dress}}}
+        then:
+          additionalProperties: false
+          properties:
+            kind: true
+            color: {$ref: "#/$defs/rgb"}
+            texture: {$ref: "#/$defs/unit"}
+            thickness_m: {$ref: "#/$defs/thickness"}
+            hem_height_m: {$ref: "#/$defs/hem_height"}
+            sleeves: {$ref: "#/$defs/sleeves"}
+      - if: {properties: {kind: {const: shoes}}}
+        then:
+          additionalProperties: false
+          properties:
+            kind: true
+            color: {$ref: "#/$defs/rgb"}
+            texture: {$ref: "#/$defs/unit"}
+            thickness_m: {$ref: "#/$defs/thickness"}
+      - if: {properties: {kind: {const: hair}}}
+        then:
+          additionalProperties: false
+          properties:
+            kind: true
+            color: {$ref: "#/$defs/rgb"}
+            texture: {$ref: "#/$defs/unit"}
+            cap_m: {$ref: "#/$defs/thickness"}
+            ears: {enum: [free, covered], description: "the hairline above the ears, or below them (a bob)"}
+            long_m: {type: number, minimum: 0, maximum: 0.6, description: "hair hanging behind the head and neck to this far below the skull base, metres"}
+            bun:
+              type: object
+              additionalProperties: false
+              required: [radius_m]
+              properties:
+                radius_m: {type: number, minimum: 0.02, maximum: 0.12}
+            ponytail:
+              type: object
+              additionalProperties: false
+              required: [length_m]
+              properties:
+                length_m: {type: number, minimum: 0.05, maximum: 0.6}
+                radius_m: {type: number, minimum: 0.01, maximum: 0.08}
 properties:
   name: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
   description: {type: string}
@@ -45,6 +126,11 @@ properties:
         patternProperties:
           "^(skin|top|bottom|shoes|head|neck|torso|[lr]_(upperarm|forearm|hand|thigh|shin|foot))(?![\\s\\S])": {$ref: "#/$defs/rgb"}
       texture: {type: number, minimum: 0, maximum: 1}
+      garments:
+        type: array
+        description: clothes and hair as geometry over the body, at most one of each kind
+        maxItems: 7
+        items: {$ref: "#/$defs/garment"}
   cameras:
     type: object
     additionalProperties: false
