@@ -252,7 +252,15 @@ def test_ctrl_c_during_reconstruct(ds, good_run, tmp_path):
     shutil.copytree(good_run, run)
     before = digest(run)
     cmd = [sys.executable, "-m", "avatar_steps", "reconstruct", str(ds), str(run), "--resolution", "64", *QUICK]
-    p = subprocess.Popen(cmd, cwd=REPO, stderr=subprocess.PIPE, text=True)
+    # A shell without job control starts background jobs with SIGINT ignored, and Python then
+    # installs no KeyboardInterrupt handler: give the child SIGINT's default, as a terminal would.
+    p = subprocess.Popen(
+        cmd,
+        cwd=REPO,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     t0 = time.time()
     # Until the run holds its lock (taken before the work: the hull, the skeleton, the fit and the
     # check's criteria remain, seconds of work), then a little more: Ctrl-C lands in the work.
