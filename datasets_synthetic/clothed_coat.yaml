@@ -22,7 +22,7 @@ subject:
     - {kind: trousers, color: [50, 50, 60], thickness_m: 0.015}
     - {kind: shoes, color: [25, 20, 15], thickness_m: 0.03}
     - {kind: hair, color: [80, 55, 35], cap_m: 0.015, ponytail: {length_m: 0.22, radius_m: 0.03}}
-cameras: {count: 8, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
+cameras: {count: 16, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
 image: {width: 256, height: 512}
 background: {kind: gradient, color: [120, 130, 125], color2: [185, 185, 175]}
 noise: {sigma: 1.5}

@@ -21,7 +21,7 @@ subject:
     - {kind: dress, color: [150, 50, 110], thickness_m: 0.015, hem_height_m: 0.25, sleeves: short}
     - {kind: shoes, color: [30, 30, 30], thickness_m: 0.012}
     - {kind: hair, color: [110, 90, 80], cap_m: 0.02, bun: {radius_m: 0.055}}
-cameras: {count: 8, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
+cameras: {count: 16, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
 image: {width: 256, height: 512}
 background: {kind: gradient, color: [120, 130, 125], color2: [185, 185, 175]}
 noise: {sigma: 1.5}

@@ -22,7 +22,7 @@ subject:
     - {kind: trousers, color: [40, 40, 50], thickness_m: 0.012, flare_m: 0.04}
     - {kind: shoes, color: [90, 50, 30], thickness_m: 0.012}
     - {kind: hair, color: [150, 110, 60], cap_m: 0.04, ears: covered}
-cameras: {count: 8, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
+cameras: {count: 16, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
 image: {width: 256, height: 512}
 background: {kind: gradient, color: [120, 130, 125], color2: [185, 185, 175]}
 noise: {sigma: 1.5}

@@ -22,7 +22,7 @@ subject:
     - {kind: shirt, color: [230, 220, 200], thickness_m: 0.012, sleeves: short, hem_m: -0.08}
     - {kind: shoes, color: [120, 30, 40], thickness_m: 0.01}
     - {kind: hair, color: [35, 25, 20], cap_m: 0.02, long_m: 0.2}
-cameras: {count: 8, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
+cameras: {count: 16, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
 image: {width: 256, height: 512}
 background: {kind: gradient, color: [120, 130, 125], color2: [185, 185, 175]}
 noise: {sigma: 1.5}

@@ -21,7 +21,7 @@ subject:
     - {kind: shirt, color: [190, 60, 50], thickness_m: 0.01, sleeves: short, hem_m: -0.04}
     - {kind: trousers, color: [45, 60, 110], thickness_m: 0.01}
     - {kind: hair, color: [60, 40, 25], cap_m: 0.012}
-cameras: {count: 8, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
+cameras: {count: 16, start_deg: 0, distance_m: 3.2, height_m: 1.0, target_height_m: 0.85, focal_px: 620}
 image: {width: 256, height: 512}
 background: {kind: gradient, color: [120, 130, 125], color2: [185, 185, 175]}
 noise: {sigma: 1.5}
