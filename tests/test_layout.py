@@ -13,6 +13,9 @@ REPO = Path(__file__).resolve().parents[1]
 PKG = REPO / "avatar_steps"
 MAX_MODULE_LINES = 450
 MAX_CLI_LINES = 250
+# Documents outside the repository that a file must not cite (spelled in pieces, so that this
+# file does not cite them either).
+OUTSIDE = ("CONVENTIONS" + ".md", "../" + "shared")
 # The command-line layer: the only modules that may import the commands and the run folder.
 COMMAND_LAYER = ("avatar_steps.cli", "avatar_steps.__main__", "avatar_steps.steps")
 
@@ -98,7 +101,7 @@ def test_no_document_outside_the_repository():
         ):
             continue
         text = p.read_text(errors="replace")
-        if f != "tests/test_layout.py" and ("CONVENTIONS.md" in text or "../shared" in text):
+        if any(name in text for name in OUTSIDE):
             bad.append(f)
     assert not bad, f"files citing a document outside the repository: {bad}"
     assert (REPO / "docs" / "conventions.md").is_file()
