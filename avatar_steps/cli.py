@@ -24,10 +24,22 @@ from pathlib import Path
 from avatar_steps import io
 from avatar_steps import runfolder as rf
 from avatar_steps.errors import InputError
-from avatar_steps.steps import check, color, datasets, evaluate, hull, info, pose, reconstruct, reference, reshape
+from avatar_steps.steps import (
+    check,
+    color,
+    datasets,
+    evaluate,
+    hull,
+    importers,
+    info,
+    pose,
+    reconstruct,
+    reference,
+    reshape,
+)
 
 # In the order of the pipeline (the order of ``--help``).
-STEP_MODULES = (datasets, hull, pose, reference, reshape, color, evaluate, reconstruct, check)
+STEP_MODULES = (datasets, importers, hull, pose, reference, reshape, color, evaluate, reconstruct, check)
 
 
 def cmd_guard(args) -> None:
