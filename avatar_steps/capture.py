@@ -119,7 +119,7 @@ def transform(cams: list[Camera], Q: np.ndarray, scale: float, offset) -> list[C
 
 
 def floor_height(cams: list[Camera], masks: list[np.ndarray], resolution: int = 128) -> float | None:
-    """The world y of the lowest point of the visual hull (the soles), or None when none is carved."""
+    """The world y of the visual hull's lowest voxel centres (the soles), or None when none is carved."""
     from avatar_steps import criteria
     from avatar_steps.hull.grid import undistorted
 
@@ -128,4 +128,4 @@ def floor_height(cams: list[Camera], masks: list[np.ndarray], resolution: int = 
     if h is None or not h.occupancy.any():
         return None
     j = int(np.nonzero(h.occupancy.any(axis=(0, 2)))[0].min())
-    return float(h.grid.origin[1] + j * h.grid.voxel_size)
+    return float(h.grid.origin[1] + (j + 0.5) * h.grid.voxel_size)  # its lowest voxels' centres
