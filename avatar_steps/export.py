@@ -15,6 +15,7 @@ each vertex are kept and renormalised.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -101,53 +102,89 @@ class SkinnedAvatar:
     parents: list  # index of each joint's parent, -1 for the root
     joints: np.ndarray  # (N, 4)
     weights: np.ndarray  # (N, 4)
+    atlas: object = None  # texture.Atlas, its first N vertices the mesh's (None: vertex colours only)
+    texture: np.ndarray | None = None  # (S, S, 3) uint8, the base colour over the atlas
+
+
+def _png(image: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(image[..., ::-1]))
+    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+        raise RuntimeError("could not encode the texture as PNG")
+    return buf.tobytes()
 
 
 def write_glb(path, av: SkinnedAvatar) -> None:
-    """Write ``av`` as a skinned glTF 2.0 binary (.glb) through pygltflib, atomically."""
+    """Write ``av`` as a skinned glTF 2.0 binary (.glb) through pygltflib, atomically.
+
+    With a texture: the atlas's vertices (the mesh's first, then the copies a chart seam
+    makes, listed in the primitive's ``extras.seam_vertices``), TEXCOORD_0 and the texture as a
+    PNG inside the binary (the material's baseColorTexture); COLOR_0 is left out, since glTF
+    multiplies it into the base colour. Without one: COLOR_0, the vertex colours.
+    """
     import pygltflib as g
 
-    V = av.vertices.astype(np.float32)
-    N = vertex_normals(av.vertices, av.faces).astype(np.float32)
-    C = np.hstack([av.colors, np.full((len(V), 1), 255, np.uint8)]).astype(np.uint8)
-    IDX = av.faces.astype(np.uint32).ravel()
-    JN = av.joints.astype(np.uint16)
-    WT = av.weights.astype(np.float32)
+    textured = av.texture is not None and av.atlas is not None
+    keep = av.atlas.vertex if textured else np.arange(len(av.vertices))
+    faces = av.atlas.faces if textured else av.faces
+    V = av.vertices[keep].astype(np.float32)
+    N = vertex_normals(av.vertices, av.faces)[keep].astype(np.float32)
+    IDX = faces.astype(np.uint32).ravel()
+    JN = av.joints[keep].astype(np.uint16)
+    WT = av.weights[keep].astype(np.float32)
     ibm = np.tile(np.eye(4, dtype=np.float32), (len(av.joint_names), 1, 1))
     ibm[:, :3, 3] = -av.joint_positions
     # glTF matrices are column-major: the transpose's bytes.
     IBM = np.ascontiguousarray(ibm.transpose(0, 2, 1)).astype(np.float32)
-    chunks = [
-        (V, g.ARRAY_BUFFER),
-        (N, g.ARRAY_BUFFER),
-        (C, g.ARRAY_BUFFER),
-        (JN, g.ARRAY_BUFFER),
-        (WT, g.ARRAY_BUFFER),
-        (IDX, g.ELEMENT_ARRAY_BUFFER),
-        (IBM, None),
-    ]
+    if textured:
+        extra = (av.atlas.uv.astype(np.float32), g.ARRAY_BUFFER)
+    else:
+        extra = (np.hstack([av.colors, np.full((len(V), 1), 255, np.uint8)]).astype(np.uint8), g.ARRAY_BUFFER)
+    chunks = [(V, g.ARRAY_BUFFER), (N, g.ARRAY_BUFFER), extra, (JN, g.ARRAY_BUFFER), (WT, g.ARRAY_BUFFER)]
+    chunks += [(IDX, g.ELEMENT_ARRAY_BUFFER), (IBM, None)]
     blob = b""
     views = []
-    for arr, target in chunks:
+    for arr, target in chunks + ([(_png(av.texture), None)] if textured else []):
         pad = (-len(blob)) % 4
         blob += b"\x00" * pad
-        data = arr.tobytes()
+        data = arr if isinstance(arr, bytes) else arr.tobytes()
         views.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(data), target=target))
         blob += data
+    blob += b"\x00" * ((-len(blob)) % 4)
     acc = [
         g.Accessor(
             bufferView=0, componentType=g.FLOAT, count=len(V), type=g.VEC3, min=V.min(0).tolist(), max=V.max(0).tolist()
         ),
         g.Accessor(bufferView=1, componentType=g.FLOAT, count=len(V), type=g.VEC3),
-        g.Accessor(bufferView=2, componentType=g.UNSIGNED_BYTE, count=len(V), type=g.VEC4, normalized=True),
+        g.Accessor(bufferView=2, componentType=g.FLOAT, count=len(V), type=g.VEC2)
+        if textured
+        else g.Accessor(bufferView=2, componentType=g.UNSIGNED_BYTE, count=len(V), type=g.VEC4, normalized=True),
         g.Accessor(bufferView=3, componentType=g.UNSIGNED_SHORT, count=len(V), type=g.VEC4),
         g.Accessor(bufferView=4, componentType=g.FLOAT, count=len(V), type=g.VEC4),
         g.Accessor(bufferView=5, componentType=g.UNSIGNED_INT, count=len(IDX), type=g.SCALAR),
         g.Accessor(bufferView=6, componentType=g.FLOAT, count=len(av.joint_names), type=g.MAT4),
     ]
-    prim = g.Primitive(
-        attributes=g.Attributes(POSITION=0, NORMAL=1, COLOR_0=2, JOINTS_0=3, WEIGHTS_0=4), indices=5, material=0
-    )
+    attrs = g.Attributes(POSITION=0, NORMAL=1, JOINTS_0=3, WEIGHTS_0=4)
+    pbr = g.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=1.0)
+    more = {}
+    if textured:
+        attrs.TEXCOORD_0 = 2
+        pbr.baseColorTexture = g.TextureInfo(index=0)
+        more = {
+            "images": [g.Image(bufferView=7, mimeType="image/png")],
+            "samplers": [
+                g.Sampler(
+                    magFilter=g.LINEAR, minFilter=g.LINEAR_MIPMAP_LINEAR, wrapS=g.CLAMP_TO_EDGE, wrapT=g.CLAMP_TO_EDGE
+                )
+            ],
+            "textures": [g.Texture(sampler=0, source=0)],
+        }
+    else:
+        attrs.COLOR_0 = 2
+    prim = g.Primitive(attributes=attrs, indices=5, material=0)
+    if textured:
+        prim.extras = {"seam_vertices": [int(x) for x in av.atlas.vertex[len(av.vertices) :]]}
     nj = len(av.joint_names)
     nodes = [g.Node(name="avatar", mesh=0, skin=0)]
     for j, name in enumerate(av.joint_names):
@@ -163,20 +200,44 @@ def write_glb(path, av: SkinnedAvatar) -> None:
         nodes=nodes,
         meshes=[g.Mesh(name="avatar", primitives=[prim])],
         materials=[
-            g.Material(
-                name="vertex colours",
-                doubleSided=True,
-                pbrMetallicRoughness=g.PbrMetallicRoughness(metallicFactor=0.0, roughnessFactor=1.0),
-            )
+            g.Material(name="texture" if textured else "vertex colours", doubleSided=True, pbrMetallicRoughness=pbr)
         ],
         skins=[g.Skin(name="HAnim", joints=[1 + j for j in range(nj)], inverseBindMatrices=6, skeleton=root)],
         accessors=acc,
         bufferViews=views,
         buffers=[g.Buffer(byteLength=len(blob))],
+        **more,
     )
     gltf.set_binary_blob(blob)
     with atomic_path(path) as tmp:
         gltf.save_binary(str(tmp))
+
+
+def write_obj(path, vertices, faces, atlas, texture_name: str) -> None:
+    """``path`` (.obj) and its .mtl beside it through trimesh: the atlas's vertices and texture
+    coordinates (OBJ's v up), one material whose map_Kd is ``texture_name`` (a PNG the caller
+    writes beside them). Written atomically, the .mtl first."""
+    import trimesh
+    from PIL import Image
+    from trimesh.exchange.obj import export_obj
+
+    path = Path(path)
+    uv = atlas.uv.astype(np.float64)
+    mesh = trimesh.Trimesh(vertices=np.asarray(vertices)[atlas.vertex], faces=atlas.faces, process=False)
+    mat = trimesh.visual.material.SimpleMaterial(
+        image=Image.new("RGB", (1, 1)),
+        name=Path(texture_name).stem,
+        diffuse=[255, 255, 255, 255],
+        ambient=[255, 255, 255, 255],
+        specular=[0, 0, 0, 255],
+    )
+    mesh.visual = trimesh.visual.TextureVisuals(uv=np.c_[uv[:, 0], 1.0 - uv[:, 1]], material=mat)
+    mtl = path.with_suffix(".mtl")
+    text, files = export_obj(mesh, include_normals=True, include_color=False, return_texture=True, mtl_name=mtl.name)
+    with atomic_path(mtl) as tmp:
+        tmp.write_bytes(files[mtl.name])
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
 
 
 def read_glb(path) -> tuple:
@@ -195,10 +256,30 @@ def read_glb(path) -> tuple:
 
     prim = gl.meshes[0].primitives[0]
     V = arr(prim.attributes.POSITION, np.float32, 3).astype(np.float64)
-    C = arr(prim.attributes.COLOR_0, np.uint8, 4)[:, :3].copy()
     JN = arr(prim.attributes.JOINTS_0, np.uint16, 4).astype(int)
     WT = arr(prim.attributes.WEIGHTS_0, np.float32, 4).astype(np.float64)
     F = arr(prim.indices, np.uint32, 1).reshape(-1, 3).astype(np.int64)
+    atlas = tex = None
+    if prim.attributes.TEXCOORD_0 is not None:
+        # The mesh's own vertices come first; the seam copies after them name their vertex.
+        from avatar_steps.texture import Atlas
+
+        seam = np.asarray((prim.extras or {}).get("seam_vertices", []), np.int64)
+        n = len(V) - len(seam)
+        atlas = Atlas(np.r_[np.arange(n), seam], F, arr(prim.attributes.TEXCOORD_0, np.float32, 2).copy())
+        F = atlas.vertex[F]
+        V, JN, WT = V[:n], JN[:n], WT[:n]
+        tex = _texture_of(gl, blob)
+    if prim.attributes.COLOR_0 is not None:
+        C = arr(prim.attributes.COLOR_0, np.uint8, 4)[:, :3].copy()
+    elif tex is not None:  # the texture at each vertex's first texture coordinate
+        from avatar_steps.texture import sample
+
+        S = tex.shape[0]
+        c = sample(tex, atlas.uv[: len(V), 0] * S - 0.5, atlas.uv[: len(V), 1] * S - 0.5)
+        C = np.clip(np.rint(c), 0, 255).astype(np.uint8)
+    else:
+        C = np.full((len(V), 3), 200, np.uint8)
     skin = gl.skins[0]
     ibm = arr(skin.inverseBindMatrices, np.float32, 16).reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)
     node_ids = skin.joints
@@ -211,7 +292,19 @@ def read_glb(path) -> tuple:
     for j, i in enumerate(node_ids):
         t = np.asarray(gl.nodes[i].translation or [0, 0, 0], float)
         pos[j] = t + (pos[parents[j]] if parents[j] >= 0 else 0.0)
-    return SkinnedAvatar(V, F, C, names, pos, parents, JN, WT), ibm, gl
+    return SkinnedAvatar(V, F, C, names, pos, parents, JN, WT, atlas, tex), ibm, gl
+
+
+def _texture_of(gl, blob: bytes):
+    """The base colour texture of a glTF's first material, (S, S, 3) uint8 RGB, or None."""
+    import cv2
+
+    info = gl.materials[0].pbrMetallicRoughness.baseColorTexture if gl.materials else None
+    if info is None:
+        return None
+    v = gl.bufferViews[gl.images[gl.textures[info.index].source].bufferView]
+    img = cv2.imdecode(np.frombuffer(blob, np.uint8, count=v.byteLength, offset=v.byteOffset or 0), cv2.IMREAD_COLOR)
+    return None if img is None else np.ascontiguousarray(img[..., ::-1])
 
 
 def pose_vertices(av: SkinnedAvatar, ibm: np.ndarray, rotations: dict) -> tuple[np.ndarray, np.ndarray]:

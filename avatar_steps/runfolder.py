@@ -54,6 +54,10 @@ SHAPE_INFO = "avatar_shape.json"
 AVATAR = "avatar.ply"
 COLOR_INFO = "color.json"
 GLB = "avatar.glb"
+TEXTURE = "avatar_texture.png"  # the baked texture over the atlas (also the OBJ's map_Kd)
+ATLAS = "avatar_atlas.npz"  # vertex, faces, uv: texture.Atlas
+OBJ = "avatar.obj"
+MTL = "avatar.mtl"
 METRICS = "metrics.json"
 FAILED = "FAILED.json"
 FIGURES = "figures"
@@ -78,7 +82,11 @@ LATER_STAGES = (
     SHAPE_INFO,
     AVATAR,
     COLOR_INFO,
+    TEXTURE,
+    ATLAS,
     GLB,
+    OBJ,
+    MTL,
     METRICS,
     FAILED,
     FIGURES,
@@ -405,3 +413,35 @@ def write_run_info(run: Path, info: dict) -> None:
     run = Path(run)
     files = sorted(p.relative_to(run).as_posix() for p in run.rglob("*") if p.is_file() and p.name != RUN_INFO)
     io.write_json(run / RUN_INFO, {**info, "files": files, "complete": True})
+
+
+# ---------------------------------------------------------------- the texture map
+def write_texture(run: Path, atlas, texture: np.ndarray) -> None:
+    """avatar_texture.png and avatar_atlas.npz (the texture.Atlas it is laid over)."""
+    io.write_png(Path(run) / TEXTURE, texture)
+    io.write_npz(Path(run) / ATLAS, vertex=atlas.vertex, faces=atlas.faces, uv=atlas.uv)
+
+
+def read_texture(run: Path, n_vertices: int, n_faces: int):
+    """(texture.Atlas, texture (S, S, 3) uint8) of a run, or (None, None) where none was baked."""
+    from avatar_steps.texture import Atlas
+
+    path = Path(run) / ATLAS
+    if not path.is_file() or not (Path(run) / TEXTURE).is_file():
+        return None, None
+    try:
+        io.untrusted.npz_headers(path, ("vertex", "faces", "uv"), io.MAX_ARRAY_ELEMENTS)
+        with np.load(path) as z:
+            atlas = Atlas(z["vertex"].astype(np.int64), z["faces"].astype(np.int64), z["uv"].astype(np.float32))
+    except InputError:
+        raise
+    except Exception:
+        raise InputError(path, "(file)", "a readable .npz archive") from None
+    m = len(atlas.vertex)
+    ok = atlas.faces.shape == (n_faces, 3) and atlas.uv.shape == (m, 2) and m >= n_vertices
+    require(ok and atlas.faces.min() >= 0 and atlas.faces.max() < m, path, "faces", "the avatar's triangles over uv")
+    require(np.array_equal(atlas.vertex[:n_vertices], np.arange(n_vertices)), path, "vertex", "the avatar's first")
+    require(atlas.vertex.max() < n_vertices, path, "vertex", f"indices below {n_vertices}")
+    tex = io.read_image(Path(run) / TEXTURE, field="texture")
+    require(tex.shape[0] == tex.shape[1], Path(run) / TEXTURE, "(size)", "a square image")
+    return atlas, tex

@@ -17,6 +17,7 @@ import numpy as np
 from avatar_steps import body as body_mod
 from avatar_steps import garments as garments_mod
 from avatar_steps import io
+from avatar_steps import patterns as patterns_mod
 from avatar_steps.cameras import Camera, turntable_cameras
 from avatar_steps.errors import require
 from avatar_steps.render import MeshRenderer
@@ -51,6 +52,7 @@ class Spec:
     nominal: list | None = None  # the turntable's nominal cameras (what a user would measure)
     target_height_m: float = 0.85
     garments: list = field(default_factory=list)  # garments.parse_garments's, inside out
+    patterns: list = field(default_factory=list)  # patterns.KINDS printed on the subject
 
 
 def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
@@ -136,6 +138,7 @@ def parse_spec(data: dict, path, heldout: bool = False) -> Spec:
         nominal=nominal,
         target_height_m=float(cam.get("target_height_m", 0.85)),
         garments=garments_mod.parse_garments(subj.get("garments", []), path),
+        patterns=list(subj.get("patterns", [])),
     )
 
 
@@ -244,6 +247,7 @@ def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
         flat[:, 1] = 0.001
         shadow = MeshRenderer(flat, seen.faces)
     images, plates, masks = [], [], []
+    where = patterns_mod.anchors(seen.vertices, seen.parts) if spec.patterns else None
     views = spec.cameras
     if progress:
         import sys
@@ -255,6 +259,8 @@ def render_spec(spec: Spec, progress: bool = False) -> RenderedDataset:
         out = r.render(cam, light_dir=spec.light_dir, ambient=spec.ambient)
         bg = background_image(cam, spec.background, rng)
         fg = out.rgb.astype(np.float64) / 255.0
+        if spec.patterns:
+            fg = patterns_mod.apply(fg, out.depth, out.label, cam, spec.patterns, where)
         shot_bg = bg
         if shadow is not None:
             import cv2

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from avatar_steps import color, export, figures, io
+from avatar_steps import color, export, figures, io, texture
 from avatar_steps import runfolder as rf
 from avatar_steps.cameras import turntable_cameras
 from avatar_steps.dataset import Dataset
@@ -16,6 +16,19 @@ from avatar_steps.errors import InputError, require
 from avatar_steps.pipeline import reference_of, skinned_avatar
 from avatar_steps.render import MeshRenderer
 from avatar_steps.steps import DEGREES, check_output, info
+
+
+def TEXTURE_SIZE(text: str) -> int:
+    """A texture side: 0 (none) or a power of two from 256 to 8192 (mipmaps all the way down)."""
+    import argparse
+
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n != 0 and not (256 <= n <= 8192 and n & (n - 1) == 0):
+        raise argparse.ArgumentTypeError(f"0 or a power of two from 256 to 8192 (got {text})")
+    return n
 
 
 def cmd_color(args) -> None:
@@ -30,8 +43,26 @@ def cmd_color(args) -> None:
     t = time.perf_counter()
     rgb, seen = color.vertex_colors(V, F, cams, images, masks)
     elapsed = time.perf_counter() - t
+    col_info = {"elapsed_s": elapsed, "coloured_share": float((seen > 0).mean())}
+    if args.texture_size:
+        atlas, baked, t_atlas, t_bake = texture.texture_avatar(V, F, cams, images, masks, rgb, args.texture_size)
+        rf.write_texture(run, atlas, baked.texture)
+        col_info["texture"] = {
+            "size": args.texture_size,
+            "atlas_s": t_atlas,
+            "bake_s": t_bake,
+            "seen_share": baked.seen,
+            "chart_share": baked.chart,
+            "seam_vertices": len(atlas.vertex) - len(V),
+        }
+        info(
+            f"texture {args.texture_size}^2: {baked.seen:.1%} of its texels seen; atlas {t_atlas:.1f} s, bake {t_bake:.1f} s"
+        )
+    else:
+        for name in (rf.TEXTURE, rf.ATLAS):  # an earlier run's texture would not match this avatar
+            (run / name).unlink(missing_ok=True)
     io.write_ply(run / rf.AVATAR, V, F, colors=rgb, vertex_attributes={**attrs, "colour_views": seen.astype(np.int32)})
-    io.write_json(run / rf.COLOR_INFO, {"elapsed_s": elapsed, "coloured_share": float((seen > 0).mean())})
+    io.write_json(run / rf.COLOR_INFO, col_info)
     info(f"coloured {len(V)} vertices from {len(cams)} views ({(seen > 0).mean():.1%} seen) in {elapsed * 1000:.0f} ms")
 
 
@@ -52,8 +83,15 @@ def cmd_export(args) -> None:
     )
     av = skinned_avatar(V, F, C, joints, ref)
     require(av is not None, run / rf.AVATAR, "vertices", "as many vertices as the reference body")
+    av.atlas, av.texture = rf.read_texture(run, len(V), len(F))
     export.write_glb(run / rf.GLB, av)
-    info(f"avatar.glb: {len(V)} vertices, {len(av.joint_names)} joints")
+    if av.texture is not None:
+        export.write_obj(run / rf.OBJ, V, F, av.atlas, rf.TEXTURE)
+    else:
+        for name in (rf.OBJ, rf.MTL):
+            (run / name).unlink(missing_ok=True)
+    what = f"a {av.texture.shape[0]}^2 texture, avatar.obj" if av.texture is not None else "vertex colours"
+    info(f"avatar.glb: {len(V)} vertices, {len(av.joint_names)} joints, {what}")
 
 
 def cmd_animate(args) -> None:
@@ -97,6 +135,12 @@ def add_parser(sub) -> None:
     p = sub.add_parser("color", help="avatar.ply: per-vertex colour from the input images")
     p.add_argument("dataset")
     p.add_argument("run")
+    p.add_argument(
+        "--texture-size",
+        type=TEXTURE_SIZE,
+        default=texture.DEFAULT_SIZE,
+        help=f"texels a side of the baked texture (0: none, vertex colours only; default {texture.DEFAULT_SIZE})",
+    )
     p.set_defaults(func=cmd_color)
 
     p = sub.add_parser("export", help="avatar.glb: the skinned, coloured avatar (glTF 2.0)")

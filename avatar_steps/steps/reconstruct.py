@@ -9,13 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-from avatar_steps import __version__, export, io, plausibility, skeleton, slicing
+from avatar_steps import __version__, export, io, plausibility, skeleton, slicing, texture
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset, check_ground_truth
 from avatar_steps.errors import InputError
 from avatar_steps.pipeline import Options, run_pipeline, skeleton_or_fail
 from avatar_steps.steps import THRESHOLD, check_output, info, options_from_args
-from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, hull_surface_metrics, skeleton_metrics, summary
+from avatar_steps.steps.color import TEXTURE_SIZE
+from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, hull_surface_metrics, pose_metrics, summary
 from avatar_steps.steps.hull import add_hull_args
 from avatar_steps.steps.reference import add_reference_args
 from avatar_steps.steps.reshape import add_fit_args, add_paper_args
@@ -47,6 +48,9 @@ def write_reconstruction(out: Path, rec, options: Options) -> None:
         )
     io.write_ply(out / rf.AVATAR, rec.vertices, al.faces, colors=rec.colors, vertex_attributes=attrs)
     io.write_json(out / rf.SHAPE_INFO, {"method": options.method, "joints": rec.joints})
+    if rec.glb.texture is not None:
+        rf.write_texture(out, rec.glb.atlas, rec.glb.texture)
+        export.write_obj(out / rf.OBJ, rec.vertices, al.faces, rec.glb.atlas, rf.TEXTURE)
     export.write_glb(out / rf.GLB, rec.glb)
 
 
@@ -84,14 +88,18 @@ def cmd_reconstruct(args) -> None:
         warnings = plausibility_warnings(rec, opts, strict=args.strict)
         inputs = dataset_inputs(ds)
         with rf.staged_run(out) as tmp:
-            metrics = write_run(tmp, ds, rec, opts, warnings)
+            metrics = write_run(tmp, ds, rec, opts, warnings, args.texture_size)
             rf.write_run_info(
                 tmp,
                 {
                     "command": "reconstruct",
                     "version": __version__,
                     "dataset": str(ds.root),
-                    "options": {**dataclasses.asdict(opts), "avatar": not args.no_avatar},
+                    "options": {
+                        **dataclasses.asdict(opts),
+                        "avatar": not args.no_avatar,
+                        "texture_size": args.texture_size,
+                    },
                     "inputs": inputs,
                 },
             )
@@ -118,9 +126,18 @@ def plausibility_warnings(rec, opts: Options, strict: bool = False) -> list:
     return warnings
 
 
-def write_run(out: Path, ds: Dataset, rec, opts: Options, warnings=()) -> dict:
+def write_run(
+    out: Path, ds: Dataset, rec, opts: Options, warnings=(), texture_size: int = texture.DEFAULT_SIZE
+) -> dict:
     """The run's files and its metrics.json (measured on the files written) into ``out``."""
     timings = rec.timings
+    if rec.glb is not None and texture_size:  # the texture from the input views, read again
+        images = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in rec.cameras]
+        F = rec.aligned.faces
+        rec.glb.atlas, baked, timings["texture_atlas"], timings["texture_bake"] = texture.texture_avatar(
+            rec.vertices, F, rec.cameras, images, rec.masks, rec.colors, texture_size
+        )
+        rec.glb.texture = baked.texture
     t = time.perf_counter()
     write_reconstruction(out, rec, opts)
     timings["write"] = time.perf_counter() - t
@@ -128,7 +145,7 @@ def write_run(out: Path, ds: Dataset, rec, opts: Options, warnings=()) -> dict:
     h = rec.hull
     metrics = hull_metrics(ds, h.occupancy, h.grid.origin, h.grid.voxel_size)
     metrics.update(hull_surface_metrics(out, ds))
-    metrics.update(skeleton_metrics(ds, skeleton.skeleton_to_json(rec.skeleton)["joints"]))
+    metrics.update(pose_metrics(ds, skeleton.skeleton_to_json(rec.skeleton)))
     if rec.aligned is not None:
         metrics.update(avatar_metrics(out, ds))
     timings["evaluate"] = time.perf_counter() - t
@@ -150,6 +167,12 @@ def add_parser(sub) -> None:
     add_paper_args(p, Options().refine)
     add_reference_args(p)
     p.add_argument("--no-avatar", action="store_true", help="stop after the skeleton (hull, slices, skeleton, metrics)")
+    p.add_argument(
+        "--texture-size",
+        type=TEXTURE_SIZE,
+        default=texture.DEFAULT_SIZE,
+        help=f"texels a side of the baked texture (0: none; default {texture.DEFAULT_SIZE})",
+    )
     p.add_argument(
         "--strict",
         action="store_true",

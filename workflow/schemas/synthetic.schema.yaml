@@ -126,6 +126,11 @@ properties:
         patternProperties:
           "^(skin|top|bottom|shoes|head|neck|torso|[lr]_(upperarm|forearm|hand|thigh|shin|foot))(?![\\s\\S])": {$ref: "#/$defs/rgb"}
       texture: {type: number, minimum: 0, maximum: 1}
+      patterns:
+        type: array
+        description: fine prints on the subject (avatar_steps/patterns.py), at most one of each
+        uniqueItems: true
+        items: {enum: [stripes, checks, logo, face]}
       garments:
         type: array
         description: clothes and hair as geometry over the body, at most one of each kind
