@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avatar_steps import criteria, dataset, pipeline
+from avatar_steps import convention, criteria, dataset, pipeline
 from avatar_steps.criteria import (
     BORDER_MIN_PX,
     CAMERA_UNUSABLE_MISSING,
@@ -414,4 +414,10 @@ def check_folder(
     idx = dataset.select_views(len(cams_all), views)
     res = check_dataset([cams_all[i] for i in idx], [all_masks[i] for i in idx], resolution, margin_px)
     res.summary["dataset"] = ds.name
+    found = convention.self_check(cams_all, all_masks, pixel=False)  # all views: the cameras' convention
+    if found is not None and found.code != "poor":
+        res.reasons.insert(
+            0, reason("convention", "unusable", found.message("check").split(": ", 1)[1], value=found.iou)
+        )
+        res.verdict = "unusable"
     return res
