@@ -69,8 +69,12 @@ def test_glb_loads_and_is_skinned(wolf_run):
     scene = trimesh.load(glb)
     mesh = list(scene.geometry.values())[0]
     ply = trimesh.load(run / "avatar.ply", process=False)
-    assert len(mesh.vertices) == len(ply.vertices)
+    # The texture's chart seams split vertices: the glb has the avatar's, then their copies.
+    seam = gl.meshes[0].primitives[0].extras["seam_vertices"]
+    assert len(mesh.vertices) == len(ply.vertices) + len(seam) and 0 < len(seam) < len(ply.vertices)
+    assert mesh.visual.material.baseColorTexture.size == (2048, 2048)
     av, ibm, _ = export.read_glb(glb)
+    np.testing.assert_allclose(av.vertices, ply.vertices, atol=1e-6)
     np.testing.assert_allclose(av.weights.sum(axis=1), 1.0, atol=1e-5)
     # The bind pose: no rotation leaves every vertex where it is.
     still, _ = export.pose_vertices(av, ibm, {})
