@@ -283,3 +283,26 @@ def test_world_frame_estimated(tmp_path, wolf):
     back = io.read_cameras(tmp_path / "back" / "cameras.json")
     for x, y in zip(cams, back):
         assert np.allclose(x.R, y.R, atol=1e-6) and np.abs(x.center - y.center).max() < 0.02  # within 2 cm
+
+
+def test_readme_worked_example_runs_as_written(tmp_path):
+    """The README's block between its worked-example markers, run by bash from the repository."""
+    import os
+    import subprocess
+
+    from conftest import REPO
+
+    text = (REPO / "README.md").read_text()
+    block = text.split("<!-- worked-example -->\n", 1)[1].split("<!-- /worked-example -->", 1)[0]
+    assert block.startswith("```sh\n") and block.rstrip().endswith("```")
+    script = block.strip().removeprefix("```sh").removesuffix("```")
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    p = subprocess.run(["bash", "-e", "-c", script], cwd=REPO, env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-2000:]
+    (w,) = [d for d in tmp_path.iterdir() if d.is_dir()]
+    assert (w / "run" / "avatar.glb").is_file() and io.read_json(w / "run" / "run.json")["complete"] is True
+    truth = io.read_cameras(w / "wolf" / "cameras.json")
+    a, b = io.read_cameras(w / "mine" / "cameras.json"), io.read_cameras(w / "mine2" / "cameras.json")
+    for x, y, z in zip(truth, a, b):
+        assert np.allclose(y.R, z.R, atol=1e-9) and np.allclose(y.t, z.t, atol=1e-9)  # both formats agree
+        assert np.allclose(x.R, y.R, atol=1e-6) and np.abs(x.center - y.center).max() < 0.01  # floor found
