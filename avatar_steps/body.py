@@ -100,25 +100,37 @@ def anny_model_path() -> Path:
 
 @lru_cache(maxsize=1)
 def model():
-    """The Anny model, loaded once per process."""
+    """The Anny model, loaded once per process: its arrays from this package's on-disk cache
+    (:mod:`avatar_steps.cache`, memory-mapped; made from body-models' own loader the first time
+    on a machine), the shape targets (100 MB) left mapped rather than copied."""
+    import dataclasses
+
+    from body_models.anny import _model as anny_model
     from body_models.anny.numpy import ANNY
 
-    return ANNY(model_path=str(anny_model_path()))
+    path = anny_model_path()
+    from avatar_steps import cache
+
+    assets = cache.anny_assets(path)
+    blendshapes = assets.blendshapes
+    # The model copies every array it is given; give it a stand-in for the targets.
+    stub = dataclasses.replace(assets, blendshapes=np.zeros((len(blendshapes), 0, 3), blendshapes.dtype))
+    loader = anny_model.load_model_data_numpy
+    anny_model.load_model_data_numpy = lambda *a, **k: stub
+    try:
+        m = ANNY(model_path=str(path))
+    finally:
+        anny_model.load_model_data_numpy = loader
+    m._assets = dataclasses.replace(m._assets, blendshapes=blendshapes)
+    return m
 
 
-def identity(shapes, vertex_indices=None) -> dict:
-    """The model's phenotype-dependent state (rest skeleton, rest vertices) for shapes (B, 6).
-
-    body-models blends its 624 shape targets through a copy of the whole target array on every
-    forward call (~0.3 s); here they are blended from the stored (contiguous) array, only at
-    ``vertex_indices`` when given (the other rest vertices are then the template's and must not
-    be skinned). Same numbers as the library's ``prepare_identity`` (tests/test_fit.py).
-    """
+def identity_state(shapes):
+    """Blend coefficients (B, 624) and rest bone transforms (B, J, 4, 4), model frame, for shapes (B, 6)."""
     from body_models.anny import _core as core  # pinned body-models==0.26.2
 
     m = model()
     a = m._assets
-    shapes = np.asarray(shapes, np.float64).reshape(-1, 6)
     coeff, rest_skeleton = core._prepare_identity_state(
         xp=m._runtime.xp,
         template_bone_heads=a.template_bone_heads,
@@ -131,15 +143,27 @@ def identity(shapes, vertex_indices=None) -> dict:
         y_axis=a.y_axis,
         degenerate_rotation=a.degenerate_rotation,
         extrapolate_phenotypes=m.extrapolate_phenotypes,
-        shape=shapes,
+        shape=np.asarray(shapes, np.float64).reshape(-1, 6),
     )
-    coeff = np.asarray(coeff)
-    template = np.asarray(a.template_vertices)
+    return np.asarray(coeff), np.asarray(rest_skeleton)
+
+
+def identity(shapes, vertex_indices=None) -> dict:
+    """The model's phenotype-dependent state (rest skeleton, rest vertices) for shapes (B, 6).
+
+    body-models blends its 624 shape targets through a copy of the whole target array on every
+    forward call (~0.3 s); here they are blended from the stored (contiguous) array, only at
+    ``vertex_indices`` when given (the other rest vertices are then the template's and must not
+    be skinned). Same numbers as the library's ``prepare_identity`` (tests/test_fit.py).
+    """
+    shapes = np.asarray(shapes, np.float64).reshape(-1, 6)
+    coeff, rest_skeleton = identity_state(shapes)
+    template = np.asarray(model()._assets.template_vertices)
     rest = np.repeat(template[None], len(shapes), axis=0)
     targets = _targets(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
     sel = slice(None) if vertex_indices is None else np.asarray(vertex_indices)
     rest[:, sel] += (coeff.astype(np.float32) @ targets).reshape(len(shapes), -1, 3)
-    return {"rest_skeleton_transforms": np.asarray(rest_skeleton), "rest_vertices": rest}
+    return {"rest_skeleton_transforms": rest_skeleton, "rest_vertices": rest}
 
 
 @lru_cache(maxsize=2)

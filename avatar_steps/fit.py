@@ -15,9 +15,10 @@ masks agree in both directions, in every view:
   projected vertex on it; residual = the signed distance, along the outline's
   normal, from the outline pixel to the nearest projected vertex (pixels).
 
-Jacobians: the vertices' derivatives by batched finite differences of the body
-model (one call for every parameter), chained analytically through the
-projection and the distance transforms' gradients. A free-form refinement then
+Jacobians: the vertices' exact derivatives through the skinning and the shape blend
+(:class:`avatar_steps.skinning.SkinnedPoints`), chained through the projection and the
+distance transforms' gradients. The iterations stop when one gains less than 3 % of the cost
+(:data:`LEVELS`; about 8 on a synthetic subject). Vertices inside every mask give no rows. A free-form refinement then
 moves the full mesh's outline onto the silhouettes
 (:func:`avatar_steps.mapping.refine_silhouettes`), regularised by the mesh
 Laplacian and kept inside the visual hull.
@@ -37,6 +38,7 @@ from avatar_steps import body as body_mod
 from avatar_steps.cameras import Camera
 from avatar_steps.freeform import refine_surface
 from avatar_steps.mapping import sample_image, silhouette_fields
+from avatar_steps.skinning import FD_STEP, SkinnedPoints
 
 # Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
 # skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
@@ -63,7 +65,11 @@ OUTLINE_STRIDE = 2  # every second outline pixel of each mask
 HUBER_PX = 2.0  # the robust loss turns linear beyond this many pixels
 POSE_PRIOR = 4.0  # pixels of residual per radian of limb rotation away from the start
 SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
-FD_STEP = 1e-3  # finite-difference step (radians, phenotype units)
+# Coarse to fine: (vertex spacing m, outline stride px, relative gain that ends the level), in
+# turn. One level: a coarse one first (6 cm, every 4th outline pixel) saved no time and moved
+# wolf's MPJPE by 10 % (docs/performance.md), the per-evaluation cost being the model's
+# skeleton and the views' lookups more than the vertex count.
+LEVELS = ((SAMPLE_SPACING_M, OUTLINE_STRIDE, 3e-2),)
 
 
 @dataclass
@@ -131,40 +137,59 @@ class _Problem:
 
         self.m = body_mod.model()
         names = list(self.m.joint_names)
-        rows = {j: r for r, j in enumerate(self.m.pose_joint_indices["body_pose"])}
+        pose_joints = self.m.pose_joint_indices["body_pose"]
+        rows = {j: r for r, j in enumerate(pose_joints)}
         self.pose_rows = [rows[names.index(b)] for b in FIT_BONES]
         self.cams = cameras
-        self.idx = idx
         self.shape0 = np.asarray(shape0, float).reshape(6)
         self.pose0 = np.asarray(body_pose0, float).reshape(-1, 3)
         self.A = scale0 * np.asarray(rotation0, float) @ body_mod.MODEL_TO_WORLD  # model -> world linear part
         self.t0 = np.asarray(translation0, float)
-        self.fields = []
-        for mk, fld in zip(masks, fields):
+        self.d_out = []
+        for fld in fields:
             d_out = np.maximum(fld[0], 0.0).astype(np.float32)
             gx = cv2.Sobel(d_out, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
             gy = cv2.Sobel(d_out, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
-            q, n = outline_samples(mk, fld)
-            self.fields.append((d_out, gx, gy, q, n))
+            self.d_out.append((d_out, gx, gy))
+        self._outlines = {}
+        self.masks, self.fields_ = masks, fields
         self.n_pose = 3 * len(FIT_BONES)
-        self.centre = self.model_world(self.x0()[None])[0].mean(0)
+        self.set_level(idx, OUTLINE_STRIDE)
+        self.centre = self._world(self.x0()).mean(0)
+
+    def set_level(self, idx: np.ndarray, stride: int) -> None:
+        """Fit at these model vertices and every ``stride``-th outline pixel (coarse to fine)."""
+        self.idx = idx
+        self.body = SkinnedPoints(idx, [self.pose_joint(r) for r in self.pose_rows], self.pose_rows)
+        if stride not in self._outlines:
+            self._outlines[stride] = [outline_samples(mk, f, stride) for mk, f in zip(self.masks, self.fields_)]
+        self.outlines = self._outlines[stride]
+
+    def pose_joint(self, row: int) -> int:
+        return int(self.m.pose_joint_indices["body_pose"][row])
 
     def x0(self) -> np.ndarray:
         return np.concatenate([self.shape0, self.pose0[self.pose_rows].ravel(), np.zeros(7)])
 
+    def _pose(self, x: np.ndarray) -> np.ndarray:
+        pose = self.pose0.copy()
+        pose[self.pose_rows] = x[6 : 6 + self.n_pose].reshape(-1, 3)
+        return pose
+
     def _params(self, X: np.ndarray) -> dict:
         B = len(X)
-        pose = np.repeat(self.pose0[None], B, axis=0)
-        pose[:, self.pose_rows] = X[:, 6 : 6 + self.n_pose].reshape(B, -1, 3)
         p = self.m.get_rest_pose(batch_dims=(B,))
         p["shape"] = X[:, :6]
-        p["body_pose"] = pose
+        p["body_pose"] = np.stack([self._pose(x) for x in X])
         return p
+
+    def _world(self, x: np.ndarray) -> np.ndarray:
+        """World vertices (n, 3) before the global correction."""
+        return self.body.forward(np.clip(x[:6], 0.0, 1.0), self._pose(x)) @ self.A.T + self.t0
 
     def model_world(self, X: np.ndarray, full: bool = False) -> np.ndarray:
         """World vertices (B, N, 3) before the global similarity, for parameter rows X (B, P)."""
-        p = self._params(X)
-        v = body_mod.forward(p, vertex_indices=None if full else self.idx)
+        v = body_mod.forward(self._params(X), vertex_indices=None if full else self.idx)
         return v @ self.A.T + self.t0
 
     def similarity(self, g: np.ndarray):
@@ -176,44 +201,57 @@ class _Problem:
         return s * (W - self.centre) @ R.T + self.centre + tau
 
     def vertices(self, x: np.ndarray) -> np.ndarray:
-        return self.place(self.model_world(x[None])[0], x[-7:])
+        return self.place(self._world(x), x[-7:])
 
     def vertex_jacobian(self, x: np.ndarray):
-        """V (N, 3) and dV/dx (N, 3, P): the body model by one batched finite difference."""
+        """V (N, 3) and dV/dx (N, 3, P): the body model's analytic derivatives (:class:`avatar_steps.skinning.SkinnedPoints`)."""
         P = len(x)
         k = 6 + self.n_pose
-        X = np.repeat(x[None], k + 1, axis=0)
-        X[1:, :k] += FD_STEP * np.eye(k)
-        W = self.model_world(X)
-        V = self.place(W[0], x[-7:])
+        v, dshape, dpose = self.body.forward(x[:6], self._pose(x), derivatives=True)
+        W0 = v @ self.A.T + self.t0
+        V = self.place(W0, x[-7:])
         s, R, _ = self.similarity(x[-7:])
         J = np.zeros((len(V), 3, P))
-        J[:, :, :k] = np.moveaxis((W[1:] - W[0]) / FD_STEP, 0, 2)
-        J[:, :, :k] = s * np.einsum("ij,njp->nip", R, J[:, :, :k])
+        J[:, :, :k] = np.einsum("ij,njp->nip", s * R @ self.A, np.concatenate([dshape, dpose], axis=2))
         # The global correction, by finite differences of the cheap placement.
         for c in range(7):
             g = x[-7:].copy()
             g[c] += FD_STEP
-            J[:, :, k + c] = (self.place(W[0], g) - V) / FD_STEP
+            J[:, :, k + c] = (self.place(W0, g) - V) / FD_STEP
         return V, J
 
-    def residuals(self, V: np.ndarray, J: np.ndarray | None = None):
-        res, jac = [], []
-        for cam, (d_out, gx, gy, q, n) in zip(self.cams, self.fields):
-            uv, Jp = _projection_jacobian(cam, V)
-            # Body outside the mask: the outside distance at every projected vertex.
-            res.append(sample_image(d_out, uv))
-            if J is not None:
-                gvec = np.stack([sample_image(gx, uv), sample_image(gy, uv)], axis=1)
-                jac.append(np.einsum("na,nab,nbp->np", gvec, Jp, J))
-            # Mask not covered: each outline pixel to its nearest projected vertex, along the normal.
-            if len(q):
-                from scipy.spatial import cKDTree
+    def sample(self, V: np.ndarray, every: bool = False) -> list:
+        """Per view: the projections, the outside distance and its gradient there, the rows kept
+        and each outline pixel's nearest projected vertex. Vertices inside a mask, where the
+        outside distance and its gradient are both zero, give no row unless ``every``: they
+        change neither the cost nor the normal equations, and they are most of them."""
+        from scipy.spatial import cKDTree
 
-                _, j = cKDTree(uv).query(q)
+        out = []
+        for cam, (d_out, gx, gy), (q, _) in zip(self.cams, self.d_out, self.outlines):
+            uv, _ = cam.project(V)
+            d = sample_image(d_out, uv)
+            gvec = np.stack([sample_image(gx, uv), sample_image(gy, uv)], axis=1)
+            keep = (d > 0) | (gvec != 0).any(axis=1) | every
+            out.append((uv, d, gvec, keep, cKDTree(uv).query(q)[1] if len(q) else None))
+        return out
+
+    def residuals(self, V: np.ndarray, J: np.ndarray | None = None, samples=None, every: bool = False):
+        """Data residuals (pixels) and, given dV/dx J, their Jacobian; ``samples``: :meth:`sample`'s
+        at these vertices when the caller has them."""
+        res, jac = [], []
+        samples = self.sample(V, every) if samples is None else samples
+        for cam, (q, n), (uv, d, gvec, keep, j) in zip(self.cams, self.outlines, samples):
+            Jp = _projection_jacobian(cam, V)[1] if J is not None else None
+            # Body outside the mask: the outside distance at every projected vertex.
+            res.append(d[keep])
+            if J is not None:
+                jac.append(np.einsum("nb,nbp->np", np.einsum("na,nab->nb", gvec[keep], Jp[keep]), J[keep]))
+            # Mask not covered: each outline pixel to its nearest projected vertex, along the normal.
+            if j is not None:
                 res.append(np.einsum("ka,ka->k", uv[j] - q, n))
                 if J is not None:
-                    jac.append(np.einsum("ka,kab,kbp->kp", n, Jp[j], J[j]))
+                    jac.append(np.einsum("kb,kbp->kp", np.einsum("ka,kab->kb", n, Jp[j]), J[j]))
         r = np.concatenate(res)
         return (r, np.concatenate(jac)) if J is not None else r
 
@@ -231,37 +269,54 @@ def fit_body(
 ) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 
+    Coarse to fine: :data:`LEVELS` first fits a few hundred vertices against a sparse sample of
+    the outlines, then the full sample from there; each level stops when a step gains less than
+    its tolerance (so no more iterations than the cost needs).
+
     Parameters
     ----------
     cameras, masks : the views; masks (H, W) bool.
     shape0, body_pose0, scale0, rotation0, translation0 : the start, as the aligned reference's
         ``aligned.json`` gives it (phenotype (6,), body pose (64, 3) local rotation vectors, and the
         placement ``world = scale * rotation @ model_to_world(model) + translation``).
-    max_iterations : Levenberg-Marquardt iterations (each one Jacobian).
+    max_iterations : Levenberg-Marquardt iterations (each one Jacobian) of the finest level;
+        the coarser levels take at most as many.
     fields : the masks' :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
     """
     m = body_mod.model()
     # Sampled on the template mesh: the same vertices whatever the start.
-    idx = sample_vertices(np.asarray(m._assets.template_vertices))
+    template = np.asarray(m._assets.template_vertices)
     fields = silhouette_fields(masks) if fields is None else fields
-    prob = _Problem(cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, idx)
+    levels = [(sample_vertices(template, sp), stride, tol) for sp, stride, tol in LEVELS]
+    prob = _Problem(cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, levels[-1][0])
+
+    last = {}  # the samples of the last residuals: a Jacobian at an accepted step reuses them
 
     def evaluate(x, want_jac):
+        key = (x.tobytes(), id(prob.body))
         if want_jac:
             V, J = prob.vertex_jacobian(x)
-            r, Jd = prob.residuals(V, J)
+            r, Jd = prob.residuals(V, J, last.get(key))
         else:
-            r, Jd = prob.residuals(prob.vertices(x)), None
+            V = prob.vertices(x)
+            last.clear()
+            last[key] = prob.sample(V)
+            r, Jd = prob.residuals(V, None, last[key]), None
         rp, Jp = prob.prior(x)
         return np.concatenate([r, rp]), None if Jd is None else np.vstack([Jd, Jp])
 
-    x0 = prob.x0()
-    x0[:6] = np.clip(x0[:6], 0.0, 1.0)
-    x, evaluations, costs = levenberg_marquardt(
-        evaluate, x0, lower=_bounds(len(x0))[0], upper=_bounds(len(x0))[1], max_iterations=max_iterations
-    )
-    r = evaluate(x, False)[0]
-    n_data = len(r) - (6 + prob.n_pose)
+    x = prob.x0()
+    x[:6] = np.clip(x[:6], 0.0, 1.0)
+    lo, hi = _bounds(len(x))
+    evaluations, costs = 0, []
+    for idx, stride, tol in levels:
+        prob.set_level(idx, stride)
+        x, e, c = levenberg_marquardt(evaluate, x, lower=lo, upper=hi, max_iterations=max_iterations, tol=tol)
+        evaluations += e
+        costs = costs or c[:1]
+        costs = [costs[0], c[-1]]
+    r = prob.residuals(prob.vertices(x), every=True)
+    n_data = len(r)
     # The fitted full mesh and its joints, placed as the sampled vertices were.
     pp = prob._params(x[None])
     g = x[-7:]
@@ -283,7 +338,7 @@ def fit_body(
         x[:6].copy(),
         pp["body_pose"][0].copy(),
         sim,
-        [costs[0], costs[-1]],
+        costs,
         evaluations,
         float(np.sqrt(np.mean(r[:n_data] ** 2))),
     )
@@ -311,7 +366,7 @@ def levenberg_marquardt(
     r, J = evaluate(x, True)
     cost = 0.5 * float(np.sum(_huber(r, huber)))
     costs, evaluations, lam = [cost], 1, 1e-3
-    for _ in range(max_iterations):
+    for it in range(max_iterations):
         a = np.abs(r)
         w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
         A = J.T @ (w[:, None] * J)
@@ -333,7 +388,7 @@ def levenberg_marquardt(
         gain = (cost - cn) / cost
         x, cost, lam = xn, cn, max(lam / 3.0, 1e-7)
         costs.append(cost)
-        if gain < tol:
+        if gain < tol or it == max_iterations - 1:
             break
         r, J = evaluate(x, True)
         evaluations += 1

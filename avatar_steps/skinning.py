@@ -1,0 +1,106 @@
+"""The body model at a sample of its vertices, with the vertices' exact derivatives.
+
+For the fit (:mod:`avatar_steps.fit`): the vertices of Anny (model frame, metres) at some of its
+vertices, and their derivatives by the 6 phenotype values and the rotation vectors of chosen
+bones, through the model's linear blend skinning and its shape blend (no finite differences of
+the whole model).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from avatar_steps import body as body_mod
+
+FD_STEP = 1e-3  # finite-difference step (radians, phenotype units)
+
+
+def skew(u: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) cross-product matrices of the vectors u (..., 3)."""
+    S = np.zeros(u.shape + (3,))
+    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -u[..., 2], u[..., 1], -u[..., 0]
+    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = u[..., 2], -u[..., 1], u[..., 0]
+    return S
+
+
+def right_jacobian(w: np.ndarray) -> np.ndarray:
+    """SO(3)'s right Jacobian (3, 3) at the rotation vector w: exp(w + dw) = exp(w) exp(J_r dw)."""
+    t = float(np.linalg.norm(w))
+    K = skew(np.asarray(w, float))
+    if t < 1e-6:
+        return np.eye(3) - 0.5 * K
+    return np.eye(3) - (1 - np.cos(t)) / t**2 * K + (t - np.sin(t)) / t**3 * (K @ K)
+
+
+class SkinnedPoints:
+    """The body model at a set of its vertices, with derivatives (model frame, metres).
+
+    A vertex is ``v = sum_j w_j G_j x``, x its rest position (the template plus the blended
+    shape targets), G_j the bones' skinning transforms. A turn of bone b by its rotation vector
+    turns every bone below it about b's head p_b along the axes a_c = R_b J_r(theta_b) e_c (R_b its
+    posed frame), so ``dv / dtheta_bc = a_c x (sum_{j below b} w_j G_j x - (sum_{j below b} w_j) p_b)``:
+    exact, from one skinning. The shape moves the rest vertices through the blend's coefficients
+    (linear in the targets, so exact given the coefficients' derivatives) and the rest skeleton;
+    those two small functions of the 6 values (624 coefficients, 163 bones) are differenced.
+    """
+
+    def __init__(self, idx: np.ndarray, bones: list, rows: list):
+        m = self.m = body_mod.model()
+        key = tuple(np.asarray(idx).tolist())
+        self.template = np.asarray(m._assets.template_vertices)[idx]
+        self.targets = body_mod._targets(key)  # (S, 3n) float32
+        # Each vertex's bones (its non-zero weights; the model keeps 9 slots, about 3 are used).
+        cs = m._assets.compact_skinning
+        ji, jw = np.asarray(cs.joint_indices)[idx], np.asarray(cs.joint_weights, np.float64)[idx]
+        order = np.argsort(-jw, axis=1, kind="stable")
+        ji, jw = np.take_along_axis(ji, order, 1), np.take_along_axis(jw, order, 1)
+        k = max(int((jw > 0).sum(axis=1).max()), 1)
+        self.ji, self.jw = np.where(jw[:, :k] > 0, ji[:, :k], 0), np.where(jw[:, :k] > 0, jw[:, :k], 0.0)
+        parents = body_mod.rig().parents
+        below = np.zeros((len(parents), len(bones)), bool)  # bone j at or below fitted bone b
+        for j in range(len(parents)):  # parents first
+            below[j] = below[parents[j]] if parents[j] >= 0 else False
+            below[j] |= np.asarray(bones) == j
+        self.w_below = self.jw[:, :, None] * below[self.ji]  # (n, k, nb)
+        self.s_below = self.w_below.sum(axis=1)  # (n, nb)
+        self.bones, self.rows = list(bones), list(rows)
+
+    def forward(self, shape: np.ndarray, pose: np.ndarray, derivatives: bool = False):
+        """Vertices (n, 3); with ``derivatives`` also d v / d shape (n, 3, 6) and
+        d v / d pose (n, 3, 3 nb) for the bones' rotation vectors (their rows of ``pose``)."""
+        m = self.m
+        shapes = np.repeat(np.asarray(shape, float).reshape(1, 6), 7 if derivatives else 1, axis=0)
+        h = np.where(shape + FD_STEP <= 1.0, FD_STEP, -FD_STEP)  # stay in the phenotype's range
+        if derivatives:
+            shapes[1:] += np.diag(h)
+        coeff, rest_skeleton = body_mod.identity_state(shapes)
+        B = len(shapes)
+        p = m.get_rest_pose(batch_dims=(B,))
+        tf = m.prepare_pose(
+            np.repeat(pose[None], B, axis=0),
+            p["head_pose"],
+            p["hand_pose"],
+            identity={"rest_skeleton_transforms": rest_skeleton},
+        )
+        G = np.asarray(tf["skinning_transforms"])[:, :, :3, :][:, self.ji]  # (B, n, k, 3, 4)
+        blend = np.einsum("nk,bnkij->bnij", self.jw, G)  # (B, n, 3, 4)
+        n = len(self.ji)
+        x = (self.template + (coeff[0].astype(np.float32) @ self.targets).reshape(n, 3)).astype(np.float64)
+        v = blend[0, :, :, 3] + np.einsum("nab,nb->na", blend[0, :, :, :3], x)
+        if not derivatives:
+            return v
+        dcoeff = ((coeff[1:] - coeff[0]) / h[:, None]).astype(np.float32)
+        dx = (dcoeff @ self.targets).reshape(6, n, 3).astype(np.float64)
+        dblend = (blend[1:] - blend[:1]) / h[:, None, None, None]  # (6, n, 3, 4)
+        dshape = np.einsum("nab,knb->nak", blend[0, :, :, :3], dx)
+        dshape += dblend[..., 3].transpose(1, 2, 0) + np.einsum("knab,nb->nak", dblend[..., :3], x)
+        # Pose: each vertex's point skinned by each of its bones, summed over those below b.
+        gx = G[0, ..., 3] + np.einsum("nkab,nb->nka", G[0, ..., :3], x)  # (n, k, 3)
+        below = np.einsum("nkb,nka->nba", self.w_below, gx)  # (n, nb, 3)
+        S = np.asarray(tf["skeleton_transforms"])[0]
+        dpose = np.zeros((n, 3, 3 * len(self.bones)))
+        for b, (j, row) in enumerate(zip(self.bones, self.rows)):
+            axes = S[j, :3, :3] @ right_jacobian(pose[row])  # (3, 3): column c the axis of dtheta_c
+            u = below[:, b] - self.s_below[:, b, None] * S[j, :3, 3]
+            dpose[:, :, 3 * b : 3 * b + 3] = -skew(u) @ axes  # a x u = -[u]x a
+        return v, dshape, dpose
