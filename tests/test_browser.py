@@ -1,0 +1,116 @@
+"""The textured avatar.glb in a real client: three.js's GLTFLoader in headless Chromium.
+
+The page is the report's viewer (workflow/scripts/viewer_html.py: three.js inlined, the glb
+inside); skipped, with the reason, where Chromium or three.js is missing (make setup installs
+both where apt and npm are present).
+"""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+THREE = REPO / ".venv" / "node" / "node_modules" / "three"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+W, H, FOCAL = 300, 600, 560.0
+
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None or not (THREE / "build" / "three.core.js").is_file(),
+    reason="chromium or three.js is missing (make setup installs them where apt and npm are present)",
+)
+
+
+def chromium(url: str, *extra, budget_ms: int = 15000) -> subprocess.CompletedProcess:
+    flags = ["--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+    flags += ["--force-device-scale-factor=1", "--hide-scrollbars", f"--window-size={W},{H}"]
+    cmd = [CHROMIUM, *flags, f"--virtual-time-budget={budget_ms}", *extra, url]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def avatar(tmp_path_factory):
+    """A textured, skinned avatar.glb of the body model (texture from its vertex colours) and its viewer."""
+    from avatar_steps import body, export, pipeline, texture
+
+    b = body.make_body([0.5, 0.5, 0.5, 0.5, 0.5, 0.5], {"upperarm01.L": [0, 0, 8], "upperarm01.R": [0, 0, -8]}, 0.0)
+    colors = np.full((len(b.vertices), 3), 180, np.uint8)
+    av = pipeline.skinned_avatar(b.vertices, b.faces, colors, b.joints)
+    av.atlas = texture.uv_atlas(b.vertices, b.faces)
+    av.texture = texture.bake(b.vertices, b.faces, av.atlas, [], [], [], colors, size=512).texture
+    out = tmp_path_factory.mktemp("browser")
+    export.write_glb(out / "avatar.glb", av)
+    html = out / "viewer.html"
+    rc = subprocess.run(
+        [sys.executable, str(REPO / "workflow" / "scripts" / "viewer_html.py"), out / "avatar.glb", html]
+    )
+    assert rc.returncode == 0
+    return out, html
+
+
+def camera():
+    from avatar_steps.cameras import turntable_cameras
+
+    return turntable_cameras([30], 3.2, 1.0, 0.9, W, H, FOCAL)[0]
+
+
+def query(cam, bend="") -> str:
+    fov = np.degrees(2 * np.arctan(H / 2 / FOCAL))
+    eye = ",".join(f"{x:.6f}" for x in cam.center)
+    return f"?w={W}&h={H}&fov={fov:.6f}&eye={eye}&target=0,0.9,0&still&flat" + (f"&bend={bend}" if bend else "")
+
+
+def screenshot_mask(html, q, path):
+    r = chromium(html.as_uri() + q, f"--screenshot={path}")
+    assert path.is_file(), r.stderr[-2000:]
+    import cv2
+
+    img = cv2.imread(str(path))
+    assert img.shape[:2] == (H, W)
+    return img.max(axis=2) > 128
+
+
+def iou(a, b):
+    return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+def test_three_loads_the_skin_and_a_turned_bone_moves_the_limb(avatar):
+    from scipy.spatial.transform import Rotation
+
+    from avatar_steps import export
+    from avatar_steps.render import MeshRenderer
+
+    out, html = avatar
+    cam = camera()
+    dom = chromium(html.as_uri() + query(cam), "--dump-dom").stdout
+    assert "<title>ready: 17 bones</title>" in dom, dom[:300]
+    av, ibm, _ = export.read_glb(out / "avatar.glb")
+    rest = MeshRenderer(av.vertices, av.faces).render(cam, need=("mask",)).mask
+    posed_v, _ = export.pose_vertices(av, ibm, {"l_elbow": Rotation.from_euler("x", -70, degrees=True).as_matrix()})
+    posed = MeshRenderer(posed_v, av.faces).render(cam, need=("mask",)).mask
+    assert iou(rest, posed) < 0.97  # the bend shows in this view
+    shot_rest = screenshot_mask(html, query(cam), out / "rest.png")
+    shot_posed = screenshot_mask(html, query(cam, "l_elbow:-70:x"), out / "posed.png")
+    assert iou(shot_rest, rest) >= 0.97, iou(shot_rest, rest)
+    assert iou(shot_posed, posed) >= 0.97, iou(shot_posed, posed)
+    assert iou(shot_posed, rest) < iou(shot_posed, posed) - 0.01
+
+
+def test_the_viewer_turns_the_avatar_without_console_errors(avatar):
+    import cv2
+
+    out, html = avatar
+    dom = chromium(html.as_uri(), "--dump-dom").stdout
+    assert "<title>ready: 17 bones</title>" in dom, dom[:300]  # console.error would set "error: ..."
+    shots = []
+    for ms in (3000, 6000):
+        p = out / f"turn_{ms}.png"
+        chromium(html.as_uri(), f"--screenshot={p}", budget_ms=ms)
+        shots.append(cv2.imread(str(p)).astype(int))
+    bg = np.array([0x2A, 0x24, 0x20])  # BGR of the page's background
+    drawn = [np.abs(s - bg).max(axis=2) > 30 for s in shots]
+    assert all(0.03 < d.mean() < 0.6 for d in drawn), [d.mean() for d in drawn]
+    # Turning: the silhouettes three seconds apart differ.
+    assert iou(drawn[0], drawn[1]) < 0.95, iou(drawn[0], drawn[1])
