@@ -55,7 +55,7 @@ NODE_DIR="$VENV/node"
 node_want=$(sha256sum workflow/node/package.json | cut -d' ' -f1)
 if command -v npm >/dev/null 2>&1; then
   if [ ! -f "$NODE_DIR/.package.sha" ] || [ "$(cat "$NODE_DIR/.package.sha")" != "$node_want" ]; then
-    echo "setup: installing the glTF Validator (npm) into $NODE_DIR"
+    echo "setup: installing the glTF Validator and three.js (npm) into $NODE_DIR"
     mkdir -p "$NODE_DIR"
     cp workflow/node/package.json "$NODE_DIR/package.json"
     if npm install --silent --no-audit --no-fund --prefix "$NODE_DIR" >/dev/null 2>&1; then
@@ -66,4 +66,17 @@ if command -v npm >/dev/null 2>&1; then
   fi
 else
   echo "setup: npm not found: the glTF Validator is not installed and its tests will be skipped"
+fi
+
+# 5. A headless browser for the viewer's and three.js's tests: Debian's chromium (apt); skipped,
+#    with a line, where apt-get is missing (the browser tests then skip and say why).
+if ! command -v chromium >/dev/null 2>&1; then
+  if command -v apt-get >/dev/null 2>&1; then
+    echo "setup: installing chromium (apt) for the browser tests"
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+    { $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium; } >/dev/null 2>&1 \
+      || echo "setup: apt-get could not install chromium; the browser tests will be skipped"
+  else
+    echo "setup: apt-get not found: chromium is not installed and the browser tests will be skipped"
+  fi
 fi
