@@ -21,3 +21,20 @@ rule aggregate:
         runtime=10,
     shell:
         "{PY} aggregate {RESULTS} {input.metrics} 2> {log}"
+
+
+# Every run's avatar in 3D in the report: one self-contained page (three.js and the glb inside).
+rule viewer:
+    input:
+        glb=rules.export.output.glb,
+    output:
+        html=report(run_file(rf.FIGURES, "viewer.html"), caption="../report/viewer.rst",
+                    category="Avatar", subcategory="{dataset}", labels={"figure": "3D viewer", "views": "{views}", "resolution": "{resolution}"}),
+    log:
+        f"{RESULTS}/logs/viewer/{{dataset}}_v{{views}}_r{{resolution}}.log",
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    shell:
+        "{sys.executable} {workflow.basedir}/workflow/scripts/viewer_html.py {input.glb} {output.html} 2> {log}"
