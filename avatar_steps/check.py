@@ -410,14 +410,15 @@ def check_folder(
     ds = dataset.Dataset(path)
     params = dataset.segment_params(threshold)
     all_masks = dataset.segment_views(ds, dataset.view_stubs(ds), params)
-    cams_all, _ = dataset.dataset_cameras(ds, all_masks)
+    cams_all, cal = dataset.dataset_cameras(ds, all_masks)
     idx = dataset.select_views(len(cams_all), views)
     res = check_dataset([cams_all[i] for i in idx], [all_masks[i] for i in idx], resolution, margin_px)
     res.summary["dataset"] = ds.name
-    found = convention.self_check(cams_all, all_masks, pixel=False)  # all views: the cameras' convention
+    # The cameras' convention, on all views (half a pixel: a note, and only for given cameras).
+    found = convention.self_check(cams_all, all_masks, pixel=cal["source"] == "cameras.json")
     if found is not None and found.code != "poor":
-        res.reasons.insert(
-            0, reason("convention", "unusable", found.message("check").split(": ", 1)[1], value=found.iou)
-        )
-        res.verdict = "unusable"
+        severity = "note" if found.code.startswith("pixel") else "unusable"
+        line = found.message("check").split(": ", 1)[1]
+        res.reasons.insert(0, reason("convention", severity, line, value=found.iou))
+        res.verdict = "unusable" if severity == "unusable" else res.verdict
     return res

@@ -306,3 +306,76 @@ def test_readme_worked_example_runs_as_written(tmp_path):
     for x, y, z in zip(truth, a, b):
         assert np.allclose(y.R, z.R, atol=1e-9) and np.allclose(y.t, z.t, atol=1e-9)  # both formats agree
         assert np.allclose(x.R, y.R, atol=1e-6) and np.abs(x.center - y.center).max() < 0.01  # floor found
+
+
+def test_half_pixel_is_a_warning(tmp_path, wolf):
+    """A COLMAP model whose principal points are half a pixel off (cx, cy written as centre-origin):
+    imported with a one-line warning naming --pixel-corner, recorded in import.json."""
+    cams = convention.fix(Dataset(wolf).cameras(), "pixel_centre")  # +0.5 as read
+    src = tmp_path / "src"
+    formats.write_colmap(cams, [f"{c.id}.png" for c in cams], src / "sparse" / "0")  # cx + 1 in the file
+    shutil.copytree(wolf / "images", src / "images")
+    rc, err = run(
+        "import", "colmap", src, tmp_path / "ds", "--backgrounds", wolf / "backgrounds", "--up", "+y", "--floor", "0"
+    )
+    assert rc == 0, err
+    warnings = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1 and "looks like a corner-origin principal point" in warnings[0]
+    assert "re-run with --pixel-corner" in warnings[0]
+    assert io.read_json(tmp_path / "ds" / "import.json")["self_check"] == "pixel_corner"
+
+
+def _colmap_fisheye(d):
+    formats.write_colmap(
+        [Camera("a", 60, 40, np.array([[50, 0, 29.5], [0, 50, 19.5], [0, 0, 1.0]]), np.eye(3), np.zeros(3))],
+        ["a.png"],
+        d,
+    )
+    text = (
+        (d / "cameras.txt")
+        .read_text()
+        .replace("SIMPLE_PINHOLE 60 40 50 30 20", "OPENCV_FISHEYE 60 40 50 50 30 20 0 0 0 0")
+    )
+    (d / "cameras.txt").write_text(text)
+    return d, "camera 1 (OPENCV_FISHEYE): a model SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV"
+
+
+def _nerf_no_matrix(d):
+    io.write_json(
+        d / "transforms.json", {"fl_x": 50, "cx": 30, "cy": 20, "w": 60, "h": 40, "frames": [{"file_path": "a.png"}]}
+    )
+    return d / "transforms.json", "frames[0].transform_matrix: a 4 x 4 camera-to-world matrix of numbers"
+
+
+def _nerf_wrong_size(d):
+    io.write_png(d / "a.png", np.zeros((40, 61, 3), np.uint8))
+    M = np.eye(4).tolist()
+    io.write_json(
+        d / "transforms.json",
+        {"fl_x": 50, "cx": 30, "cy": 20, "w": 60, "h": 40, "frames": [{"file_path": "a.png", "transform_matrix": M}]},
+    )
+    return d / "transforms.json", "image: size 60x40 as its camera (found 61x40)"
+
+
+def _easymocap_no_extri(d):
+    formats.write_easymocap([Camera("a", 60, 40, np.eye(3) * [50, 50, 1], np.eye(3), np.zeros(3))], d)
+    (d / "extri.yml").unlink()
+    return d, "extri.yml: (file): EasyMocap's intri.yml and extri.yml"
+
+
+@pytest.mark.parametrize(
+    "fmt,make",
+    [
+        ("colmap", _colmap_fisheye),
+        ("nerfstudio", _nerf_no_matrix),
+        ("nerfstudio", _nerf_wrong_size),
+        ("easymocap", _easymocap_no_extri),
+    ],
+)
+def test_bad_sources_are_one_line(tmp_path, fmt, make):
+    src = tmp_path / "src"
+    src.mkdir()
+    source, expected = make(src)
+    rc, err = run("import", fmt, source, tmp_path / "ds", "--backgrounds", src)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and expected in err, err
+    assert not (tmp_path / "ds").exists()

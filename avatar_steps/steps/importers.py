@@ -139,10 +139,13 @@ def cmd_import(args) -> None:
         cams = [capture.pinhole(c) for c in cams]  # the images are undistorted now
         if not args.no_check:
             found = convention.self_check(cams, sil, rotvecs if not _flags(args) else None)
-            if found is not None and found.code != "poor":
+            # Half a pixel hardly changes the avatar (and a real calibration may be off by as
+            # much): a warning. The other mistakes leave a useless dataset: refused.
+            if found is not None and found.code not in ("poor", "pixel_corner", "pixel_centre"):
                 raise InputError(args.source, "cameras", found.message(fmt=args.format).split(": ", 1)[1])
             if found is not None:
-                info(f"warning: {found.message()}")
+                info(f"warning: {found.message(fmt=args.format)}")
+                record["self_check"] = found.code
         cams, record["world"] = _world(args, cams, sil)
         io.write_cameras(tmp / "cameras.json", cams)
         io.write_json(tmp / "import.json", record)
