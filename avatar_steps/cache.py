@@ -16,6 +16,7 @@ import hashlib
 import os
 import shutil
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -70,17 +71,27 @@ def store(name: str, digest: str, arrays: dict) -> bool:
         return (final / COMPLETE).is_file()
 
 
+@lru_cache(maxsize=4)
+def anny_digest(path: Path) -> str:
+    """The body model data's key: body-models' version and that library's own digest of the
+    data files it reads (the mesh, the rig, the shape targets)."""
+    from importlib.metadata import version
+
+    from body_models.anny import _io
+
+    return key(version("body-models"), _io._cache_file_stem(Path(path), "default", True, True))
+
+
 def anny_assets(path: Path):
     """body-models' AnnyAssets for the data at ``path``, through this cache (keyed by
     the library's version and its own digest of the data files)."""
     import dataclasses
-    from importlib.metadata import version
 
     from body_models._common.kinematics import KinematicTree
     from body_models._common.skinning import CompactSkinning
     from body_models.anny import _io
 
-    digest = key(version("body-models"), _io._cache_file_stem(path, "default", True, True))
+    digest = anny_digest(path)
     arrays = load("anny", digest)
     if arrays is None:
         a = _io.load_model_data_numpy(path)

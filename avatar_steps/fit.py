@@ -419,6 +419,15 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
     the free-form layer; ``FitResult.body_vertices`` the same topology before it (the body model
     at the fitted parameters).
     """
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread: the fit's products are small (61 parameters, a few thousand rows), and
+    # BLAS's threads cost more than they give on a shared machine (3 times on 2 busy cores).
+    with threadpool_limits(1, user_api="blas"):
+        return _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform)
+
+
+def _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform):
     t = time.perf_counter()
     fields = silhouette_fields(masks)  # one distance transform per mask, for the fit and the refinement
     res = fit_body(

@@ -102,6 +102,24 @@ def make_reference(shape=None, faces: int | None = None) -> Reference:
 
 @lru_cache(maxsize=4)
 def _make_reference(shape: tuple, faces: int | None) -> Reference:
+    """The reference, from the on-disk cache (:mod:`avatar_steps.cache`) when an earlier process
+    made it: keyed by the phenotype, the face count and the body model data's digest."""
+    from avatar_steps import cache
+
+    digest = cache.key("reference", shape, faces, cache.anny_digest(body_mod.anny_model_path()))
+    a = cache.load("reference", digest, mmap=False)
+    if a is not None and {"vertices", "faces", "parts"} <= set(a):
+        mf, mb = a.get("map_faces"), a.get("map_bary")
+        return Reference(list(shape), a["vertices"], a["faces"], a["parts"], mf, mb)
+    ref = _build_reference(shape, faces)
+    arrays = {"vertices": ref.vertices, "faces": ref.faces, "parts": ref.parts}
+    if ref.map_faces is not None:
+        arrays.update(map_faces=ref.map_faces, map_bary=ref.map_bary)
+    cache.store("reference", digest, arrays)
+    return ref
+
+
+def _build_reference(shape: tuple, faces: int | None) -> Reference:
     shape = list(shape)
     posed = body_mod.pose_body(shape)
     rig = body_mod.rig()
