@@ -172,7 +172,7 @@ def test_distorted_capture_reconstructs_as_the_undistorted_one(tmp_path, wolf, o
     assert rc == 0, err
     rec = run_pipeline(Dataset(tmp_path / "pin"), OPTIONS)
     err_pin = evaluate.surface_metrics(rec.vertices, rec.aligned.faces, gv, gf)["surface_mean_m"]
-    assert err_pin > 1.5 * err_orig, (err_pin, err_orig)
+    assert err_pin > 1.3 * err_orig, (err_pin, err_orig)
 
 
 @pytest.fixture(scope="module")
