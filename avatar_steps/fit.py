@@ -187,11 +187,6 @@ class _Problem:
         """World vertices (n, 3) before the global correction."""
         return self.body.forward(np.clip(x[:6], 0.0, 1.0), self._pose(x)) @ self.A.T + self.t0
 
-    def model_world(self, X: np.ndarray, full: bool = False) -> np.ndarray:
-        """World vertices (B, N, 3) before the global similarity, for parameter rows X (B, P)."""
-        v = body_mod.forward(self._params(X), vertex_indices=None if full else self.idx)
-        return v @ self.A.T + self.t0
-
     def similarity(self, g: np.ndarray):
         """(scale, rotation, translation) of the global correction g = (rotvec 3, shift 3, log scale)."""
         return float(np.exp(g[6])), Rotation.from_rotvec(g[:3]).as_matrix(), g[3:6]
