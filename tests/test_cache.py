@@ -108,7 +108,7 @@ def test_skinning_derivatives_match_finite_differences(skinned):
     sp, idx = skinned
     m = body.model()
     rng = np.random.default_rng(3)
-    shape = np.clip(0.5 + rng.normal(0, 0.15, 6), 0.05, 0.95)
+    shape = np.array([0.42, 0.45, 0.6, 0.38, 0.55, 0.44])  # away from the blend's anchors (kinks)
     pose = np.asarray(m.get_rest_pose(batch_dims=(1,))["body_pose"][0], float) + rng.normal(0, 0.2, (64, 3))
 
     def verts(s, p):
@@ -118,10 +118,10 @@ def test_skinning_derivatives_match_finite_differences(skinned):
 
     v, dshape, dpose = sp.forward(shape, pose, derivatives=True)
     assert np.abs(v - verts(shape, pose)).max() < 1e-9
-    for k in range(6):  # float32 targets, and the coefficients differenced one-sided: within 1 %
+    for k in range(6):  # float32 targets, and the coefficients differenced one-sided: a wider bound
         e = np.eye(6)[k] * 1e-3
         num = (verts(shape + e, pose) - verts(shape - e, pose)) / 2e-3
-        assert np.abs(num - dshape[:, :, k]).max() < 1e-2 * max(np.abs(num).max(), 1e-3), k
+        assert np.abs(num - dshape[:, :, k]).max() < 2e-3 * max(np.abs(num).max(), 1e-3), k
     for b, row in enumerate(sp.rows):
         for c in range(3):
             p1, p2 = pose.copy(), pose.copy()
