@@ -379,3 +379,42 @@ def test_bad_sources_are_one_line(tmp_path, fmt, make):
     rc, err = run("import", fmt, source, tmp_path / "ds", "--backgrounds", src)
     assert rc == 2 and len(err.strip().splitlines()) == 1 and expected in err, err
     assert not (tmp_path / "ds").exists()
+
+
+def test_easymocap_frames_and_mixed_masks(tmp_path, wolf):
+    """EasyMocap's images/<camera>/<frame>: the first frame by default, --frame picks one; masks of
+    another tool (alpha channel) for some views, background plates for the others."""
+    cams = Dataset(wolf).cameras()
+    src = tmp_path / "src"
+    formats.write_easymocap(cams, src)
+    for i, c in enumerate(cams):
+        (src / "images" / c.id).mkdir(parents=True)
+        shutil.copyfile(wolf / "images" / f"{c.id}.png", src / "images" / c.id / "000003.png")
+        io.write_png(src / "images" / c.id / "000007.png", np.zeros((c.height, c.width, 3), np.uint8))
+        if i % 2 == 0:  # an RGBA cut-out of the subject
+            m = io.read_mask(wolf / "gt" / "masks" / f"{c.id}.png")
+            rgba = np.dstack([np.full(m.shape + (3,), 128, np.uint8), np.where(m, 255, 0).astype(np.uint8)])
+            (src / "masks" / c.id).mkdir(parents=True, exist_ok=True)
+            cv2.imwrite(str(src / "masks" / c.id / "000003.png"), rgba)
+    views = formats.read_easymocap(src, frame="000007")
+    assert [v.image.name for v in views] == ["000007.png"] * len(cams)
+    rc, err = run(
+        "import", "easymocap", src, tmp_path / "ds", "--backgrounds", wolf / "backgrounds", "--up", "+y", "--floor", "0"
+    )
+    assert rc == 0, err
+    record = io.read_json(tmp_path / "ds" / "import.json")["views"]
+    assert [record[c.id]["silhouette"] for c in cams] == ["mask", "background plate"] * (len(cams) // 2)
+    assert all(record[c.id]["image"].endswith("000003.png") for c in cams)
+    ds = Dataset(tmp_path / "ds")
+    assert [ds.mask_path(c.id) is not None for c in cams] == [True, False] * (len(cams) // 2)
+    assert np.array_equal(
+        io.read_mask(ds.mask_path(cams[0].id)), io.read_mask(wolf / "gt" / "masks" / f"{cams[0].id}.png")
+    )
+
+
+def test_export_keeps_a_foreign_folder(tmp_path, wolf):
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep me")
+    rc, err = run("export-cameras", wolf, "colmap", tmp_path / "mine")
+    assert rc == 2 and "an earlier one to replace whole" in err
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"

@@ -19,7 +19,7 @@ from avatar_steps.steps import THRESHOLD, bounded, check_output, info
 READINGS = ("c2w", "gl", "transpose", "degrees", "pixel_corner", "pixel_centre")  # convention.fix codes
 
 
-def _find(folder: Path | None, sv: formats.Source, what: str) -> Path | None:
+def _find(folder: Path | None, sv: formats.Source) -> Path | None:
     """A view's file in ``folder``: ``<id>.*``, its image's name, or its image's file name."""
     if folder is None:
         return None
@@ -40,7 +40,7 @@ def _read(args) -> list[formats.Source]:
         images = Path(args.images) if args.images else default
         require(images is not None, src, "--images", "the folder of the images (none found beside the model)")
         for sv in views:
-            p = images / sv.image if (images / sv.image).is_file() else _find(images, sv, "image")
+            p = images / sv.image if (images / sv.image).is_file() else _find(images, sv)
             require(p is not None, images / sv.image, "image", f"the image of view '{sv.camera.id}' named in the model")
             sv.image = p
         return views
@@ -48,7 +48,7 @@ def _read(args) -> list[formats.Source]:
         views = formats.read_nerfstudio(src, io.read_json)
         for sv in views:
             if args.images:
-                p = _find(Path(args.images), sv, "image")
+                p = _find(Path(args.images), sv)
                 require(p is not None, Path(args.images) / sv.image.name, "image", f"the image of '{sv.camera.id}'")
                 sv.image = p
             require(sv.image.is_file(), sv.image, "file_path", "an image file (relative to transforms.json)")
@@ -114,8 +114,8 @@ def cmd_import(args) -> None:
         for sub in ("images", "masks", "backgrounds"):
             (tmp / sub).mkdir()
         for sv in views:
-            mask = sv.mask if sv.mask is not None else _find(masks_dir, sv, "mask")
-            plate = _find(plates, sv, "background")
+            mask = sv.mask if sv.mask is not None else _find(masks_dir, sv)
+            plate = _find(plates, sv)
             require(
                 mask is not None or plate is not None,
                 args.source,
@@ -186,7 +186,8 @@ def floor_value(text: str):
 def cmd_export(args) -> None:
     """Write a dataset's cameras in another tool's format (``--images``: its images and masks too)."""
     ds = Dataset(args.dataset)
-    check_output(args.out, [args.dataset])
+    # OUT is replaced whole: an existing non-empty folder must be an earlier export.
+    check_output(args.out, [args.dataset], replaces=("sparse", "transforms.json", "intri.yml"))
     cams = ds.cameras()
     out = Path(args.out)
     images = [ds.image_path(c.id) for c in cams]
