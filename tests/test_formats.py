@@ -418,3 +418,14 @@ def test_export_keeps_a_foreign_folder(tmp_path, wolf):
     rc, err = run("export-cameras", wolf, "colmap", tmp_path / "mine")
     assert rc == 2 and "an earlier one to replace whole" in err
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("where", ["source", "inside"])
+def test_import_never_writes_into_its_source(tmp_path, wolf, where):
+    exported = tmp_path / "exported"
+    assert run("export-cameras", wolf, "colmap", exported, "--images")[0] == 0
+    before = sorted(p.relative_to(exported) for p in exported.rglob("*"))
+    out = exported if where == "source" else exported / "images" / "ds"
+    rc, err = run("import", "colmap", exported, out, "--backgrounds", wolf / "backgrounds")
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "(output)" in err, err
+    assert sorted(p.relative_to(exported) for p in exported.rglob("*")) == before
