@@ -429,3 +429,29 @@ def test_import_never_writes_into_its_source(tmp_path, wolf, where):
     rc, err = run("import", "colmap", exported, out, "--backgrounds", wolf / "backgrounds")
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "(output)" in err, err
     assert sorted(p.relative_to(exported) for p in exported.rglob("*")) == before
+
+
+def test_import_names_degrees(tmp_path, wolf):
+    """extri.yml with R_<id> written in degrees: import names --degrees; with it, the right cameras."""
+    cams = Dataset(wolf).cameras()
+    src = tmp_path / "src"
+    formats.write_easymocap(cams, src)
+    fs = cv2.FileStorage(str(src / "extri.yml"), cv2.FILE_STORAGE_WRITE)
+    fs.startWriteStruct("names", cv2.FileNode_SEQ)
+    for c in cams:
+        fs.write("", c.id)
+    fs.endWriteStruct()
+    for c in cams:
+        fs.write(f"R_{c.id}", np.rad2deg(cv2.Rodrigues(c.R)[0]))
+        fs.write(f"T_{c.id}", c.t.reshape(3, 1))
+    fs.release()
+    for c in cams:
+        (src / "images" / c.id).mkdir(parents=True)
+        shutil.copyfile(wolf / "images" / f"{c.id}.png", src / "images" / c.id / "000000.png")
+    common = ["--backgrounds", wolf / "backgrounds", "--up", "+y", "--floor", "0"]
+    rc, err = run("import", "easymocap", src, tmp_path / "bad", *common)
+    assert rc == 2 and "looks like rotation vectors in degrees read as radians; re-run with --degrees" in err, err
+    rc, err = run("import", "easymocap", src, tmp_path / "good", *common, "--degrees")
+    assert rc == 0, err
+    for x, y in zip(cams, io.read_cameras(tmp_path / "good" / "cameras.json")):
+        assert np.allclose(x.R, y.R, atol=1e-9)
