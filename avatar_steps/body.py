@@ -15,7 +15,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from avatar_steps.io import REPO_ROOT
 
@@ -274,6 +273,8 @@ class Body:
 
 def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation (3, 3) turning direction ``a`` onto direction ``b`` (no twist)."""
+    from scipy.spatial.transform import Rotation  # here: 0.2 s of every start-up
+
     a = a / np.linalg.norm(a)
     b = b / np.linalg.norm(b)
     v = np.cross(a, b)
@@ -290,6 +291,8 @@ def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def twist_to(R: np.ndarray, axis: np.ndarray, current: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Compose ``R`` with the turn about ``axis`` that brings ``current`` (after R) towards ``target``."""
+    from scipy.spatial.transform import Rotation
+
     axis = axis / np.linalg.norm(axis)
     c = R @ current
     c = c - axis * np.dot(c, axis)
@@ -323,6 +326,8 @@ def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
         as in the rest pose; with the optional third item it then twists about ``target`` until
         the vector from ``bone_b``'s head to ``bone_a``'s head points as near ``target2`` as it can.
     """
+    from scipy.spatial.transform import Rotation
+
     m = model()
     rg = rig()
     names, parents = rg.names, rg.parents
@@ -395,6 +400,8 @@ def make_body(shape=None, rotations_deg=None, yaw_deg: float = 0.0, position_xz=
 
     ``position_xz`` is where the midpoint between the hips stands, metres.
     """
+    from scipy.spatial.transform import Rotation
+
     rg = rig()
     tris, parts = rg.faces, rg.parts
     posed = pose_body(shape, rotations_deg)

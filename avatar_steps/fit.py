@@ -32,7 +32,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from avatar_steps import body as body_mod
 from avatar_steps.cameras import Camera
@@ -189,6 +188,8 @@ class _Problem:
 
     def similarity(self, g: np.ndarray):
         """(scale, rotation, translation) of the global correction g = (rotvec 3, shift 3, log scale)."""
+        from scipy.spatial.transform import Rotation
+
         return float(np.exp(g[6])), Rotation.from_rotvec(g[:3]).as_matrix(), g[3:6]
 
     def place(self, W: np.ndarray, g: np.ndarray) -> np.ndarray:

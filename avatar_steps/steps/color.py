@@ -6,7 +6,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from avatar_steps import color, export, figures, io, texture
 from avatar_steps import runfolder as rf
@@ -103,6 +102,8 @@ def cmd_animate(args) -> None:
         av, ibm, _ = export.read_glb(path)
     except Exception as e:
         raise InputError(path, "(file)", f"a skinned glTF binary written by the export stage ({e})") from None
+    from scipy.spatial.transform import Rotation
+
     rot = {
         "l_shoulder": Rotation.from_euler("z", args.arms, degrees=True).as_matrix(),
         "r_shoulder": Rotation.from_euler("z", -args.arms, degrees=True).as_matrix(),
