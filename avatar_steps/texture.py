@@ -204,45 +204,67 @@ def bake(
     b0 = 1.0 - b1 - b2
     vn = vertex_normals(V, F).astype(np.float32)
     V32 = V.astype(np.float32)
-    # Each chart texel's surface point and its (interpolated) normal, float32 (~2 million texels).
+    # Each chart texel's surface point and its (interpolated) normal, float32 (~2 million texels),
+    # one array per axis: the per-view arithmetic below is then plain elementwise operations.
     c0, c1, c2 = F[tf, 0], F[tf, 1], F[tf, 2]
-    P = b0[:, None] * V32[c0] + b1[:, None] * V32[c1] + b2[:, None] * V32[c2]
-    N = b0[:, None] * vn[c0] + b1[:, None] * vn[c1] + b2[:, None] * vn[c2]
-    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
-    del c0, c1, c2
-    # The cosine to a camera centre C is (N.C - N.P) / sqrt(|C|^2 - 2 P.C + |P|^2): two products a view.
-    NP = np.einsum("ij,ij->i", N, P)
-    PP = np.einsum("ij,ij->i", P, P)
-    acc = np.zeros((len(P), 3), np.float32)
-    wsum = np.zeros(len(P), np.float32)
+    P = [b0 * V32[c0, k] + b1 * V32[c1, k] + b2 * V32[c2, k] for k in range(3)]
+    N = [b0 * vn[c0, k] + b1 * vn[c1, k] + b2 * vn[c2, k] for k in range(3)]
+    norm = np.sqrt(N[0] * N[0] + N[1] * N[1] + N[2] * N[2])
+    N = [n / np.maximum(norm, 1e-12) for n in N]
+    del c0, c1, c2, norm
+    # The cosine to a camera centre C is (N.C - N.P) / sqrt(|C|^2 - 2 P.C + |P|^2).
+    NP = N[0] * P[0] + N[1] * P[1] + N[2] * P[2]
+    PP = P[0] * P[0] + P[1] * P[1] + P[2] * P[2]
+    acc = [np.zeros(len(NP), np.float32) for _ in range(3)]
+    wsum = np.zeros(len(NP), np.float32)
     r = MeshRenderer(V, F)
     try:
         for cam, img, m in zip(cameras, images, masks):
-            C = cam.center.astype(np.float32)
-            cos = (N @ C - NP) / np.sqrt(np.maximum(C @ C - 2 * (P @ C) + PP, 1e-12))
-            idx = np.flatnonzero(cos > 0.05)  # facing the camera: the others cannot be seen
-            if cam.dist is not None and np.any(cam.dist):
-                uv, z = cam.project(P[idx].astype(np.float64))
-                x, y = uv[:, 0].astype(np.float32), uv[:, 1].astype(np.float32)
-            else:  # the same projection as Camera.project, in float32 through its matrix P
-                M = cam.P.astype(np.float32)
-                h = P[idx] @ M[:, :3].T + M[:, 3]
-                z = h[:, 2]
-                x, y = h[:, 0] / z, h[:, 1] / z
-            ok = (x > -0.5) & (y > -0.5) & (x < cam.width - 0.5) & (y < cam.height - 0.5) & (z > 0)
-            idx, x, y, z = idx[ok], x[ok], y[ok], z[ok]
+            # Triangles turned away from the camera (all three corners' normals) are culled
+            # first: their texels cannot be seen, and they are half of them.
+            sv = cam.center[None] - V
+            vfacing = np.einsum("ij,ij->i", vn, sv) > 0
+            idx = np.flatnonzero(vfacing[F].any(axis=1)[tf])
+            p = [a[idx] for a in P]
+            n = [a[idx] for a in N]
+            C = [np.float32(c) for c in cam.center]
+            d2 = PP[idx] - 2 * (C[0] * p[0] + C[1] * p[1] + C[2] * p[2]) + (C[0] ** 2 + C[1] ** 2 + C[2] ** 2)
+            nc = C[0] * n[0] + C[1] * n[1] + C[2] * n[2] - NP[idx]
+            # The same projection as Camera.project, through its matrix P (float32).
+            M = cam.P.astype(np.float32)
+            h = [M[i, 0] * p[0] + M[i, 1] * p[1] + M[i, 2] * p[2] + M[i, 3] for i in range(3)]
+            hz = h[2]
+            # Facing the camera (cosine above 0.05) and inside the image, without a division.
+            ok = (nc > 0) & (nc * nc > 0.0025 * np.maximum(d2, 1e-12)) & (hz > 0)
+            ok &= (h[0] > -0.5 * hz) & (h[0] < (cam.width - 0.5) * hz)
+            ok &= (h[1] > -0.5 * hz) & (h[1] < (cam.height - 0.5) * hz)
+            sel = np.flatnonzero(ok)
+            idx, nc, d2 = idx[sel], nc[sel], np.maximum(d2[sel], 1e-12)
+            if cam.dist is not None and np.any(cam.dist):  # a distorted camera: its own projection
+                pts = np.stack([P[0][idx], P[1][idx], P[2][idx]], 1).astype(np.float64)
+                uv, z = cam.project(pts)
+                x, y, z = uv[:, 0].astype(np.float32), uv[:, 1].astype(np.float32), z.astype(np.float32)
+                inb = (x > -0.5) & (y > -0.5) & (x < cam.width - 0.5) & (y < cam.height - 0.5)
+                idx, x, y, z, nc, d2 = idx[inb], x[inb], y[inb], z[inb], nc[inb], d2[inb]
+            else:
+                z = hz[sel]
+                x, y = h[0][sel] / z, h[1][sel] / z
             lin = (y + 0.5).astype(np.int64) * cam.width + (x + 0.5).astype(np.int64)
             depth = r.render(cam, shade=False, need=("depth",)).depth
             vis = (np.abs(depth.ravel()[lin] - z) < depth_tol) & m.ravel()[lin]
-            idx, x, y, lin = idx[vis], x[vis], y[vis], lin[vis]
+            idx, x, y, lin, nc, d2 = idx[vis], x[vis], y[vis], lin[vis], nc[vis], d2[vis]
             inside = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 5).ravel()
-            w = cos[idx] ** power * np.minimum(inside[lin] / np.float32(edge_px), 1)
-            acc[idx] += w[:, None] * sample(img, x, y)
+            cos2 = nc * nc / d2
+            w = cos2 ** (power / 2) * np.minimum(inside[lin] / np.float32(edge_px), 1)
+            col = sample(img, x, y)
+            for k in range(3):
+                acc[k][idx] += w * col[:, k]
             wsum[idx] += w
     finally:
         r.release()
+    acc = np.stack(acc, 1)
     have = wsum > 1e-6
-    col = np.empty((len(P), 3), np.float32)
+    col = np.empty((len(NP), 3), np.float32)
     col[have] = acc[have] / wsum[have, None]
     miss = np.flatnonzero(~have)
     if vertex_colors is None:
