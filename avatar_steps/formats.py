@@ -15,7 +15,9 @@ format's own conventions, as its documentation states them:
 - **nerfstudio / NeRF** ``transforms.json``: ``transform_matrix`` per frame is camera-to-world
   (4 x 4) in OpenGL camera axes (x right, y up, z backwards); intrinsics ``fl_x fl_y cx cy w h``
   and distortion ``k1 k2 k3 p1 p2`` (``camera_model`` OPENCV) at the top level or per frame;
-  pixel centres at +0.5 as COLMAP's (nerfstudio casts rays through ``pixel + 0.5``).
+  pixel centres at +0.5 as COLMAP's (nerfstudio casts rays through ``pixel + 0.5``). The original
+  NeRF sets' ``camera_angle_x`` (radians; the principal point then at the centre, the size from
+  the image, ``file_path`` without its ``.png``) is read as well.
 - **EasyMocap** (OpenCV FileStorage YAML): ``intri.yml`` has ``names`` and per camera ``K_<id>``
   (3 x 3) and ``dist_<id>`` (1 x 5); ``extri.yml`` has ``R_<id>`` (a Rodrigues rotation vector,
   radians) or ``Rot_<id>`` (a matrix) and ``T_<id>``, world-to-camera, OpenCV axes; pixel centres
@@ -194,24 +196,35 @@ def read_nerfstudio(source, read_json) -> list[Source]:
             require(ok, path, f"{f}.{key}", "a finite number (in the frame or at the top level)")
             return float(v)
 
-        fx = num("fl_x")
-        fy = num("fl_y", fr.get("fl_x", data.get("fl_x")))
-        w, h = num("w"), num("h")
-        require(w == int(w) and h == int(h) and w > 0 and h > 0, path, f"{f}.w", "a positive image size in pixels")
-        K = _K(fx, fy, num("cx") - 0.5, num("cy") - 0.5)
-        d = _dist(num("k1", 0.0), num("k2", 0.0), num("p1", 0.0), num("p2", 0.0), num("k3", 0.0))
         fp = fr.get("file_path")
         require(isinstance(fp, str) and bool(fp), path, f"{f}.file_path", "the image's path")
+        img = path.parent / fp
+        if not img.suffix and not img.is_file():  # the original NeRF sets name frames without ".png"
+            img = img.with_name(img.name + ".png")
+        if "w" in fr or "w" in data:
+            w, h = num("w"), num("h")
+        else:  # the original NeRF sets: the size from the image
+            require(img.is_file(), img, f"{f}.file_path", "an image (transforms.json gives no w and h)")
+            w, h = (float(x) for x in _size(img))
+        require(w == int(w) and h == int(h) and w > 0 and h > 0, path, f"{f}.w", "a positive image size in pixels")
+        if "fl_x" in fr or "fl_x" in data or "camera_angle_x" not in data:
+            fx = num("fl_x")
+        else:  # the original NeRF sets: a horizontal field of view in radians
+            fx = 0.5 * w / np.tan(0.5 * num("camera_angle_x"))
+        fy = num("fl_y", fx)
+        K = _K(fx, fy, num("cx", w / 2) - 0.5, num("cy", h / 2) - 0.5)
+        d = _dist(num("k1", 0.0), num("k2", 0.0), num("p1", 0.0), num("p2", 0.0), num("k3", 0.0))
         M = np.asarray(fr.get("transform_matrix"), dtype=object)
         ok = M.shape in ((4, 4), (3, 4)) and all(isinstance(x, (int, float)) for x in M.ravel())
         require(ok, path, f"{f}.transform_matrix", "a 4 x 4 camera-to-world matrix of numbers")
         M = M.astype(float)
         require(np.all(np.isfinite(M)), path, f"{f}.transform_matrix", "finite numbers")
         Rc2w = M[:3, :3] @ GL_AXES  # OpenGL camera axes -> OpenCV's
+        ok = np.allclose(Rc2w @ Rc2w.T, np.eye(3), atol=1e-4) and np.linalg.det(Rc2w) > 0
+        require(ok, path, f"{f}.transform_matrix", "a rotation in its first three columns (no scale)")
         R = Rc2w.T
         t = -R @ M[:3, 3]
         mp = fr.get("mask_path")
-        img = path.parent / fp
         c = Camera(view_id(fp), int(w), int(h), K, R, t, d)
         views.append(Source(c, img, path.parent / mp if isinstance(mp, str) else None))
     return _unique(views, path)

@@ -455,3 +455,26 @@ def test_import_names_degrees(tmp_path, wolf):
     assert rc == 0, err
     for x, y in zip(cams, io.read_cameras(tmp_path / "good" / "cameras.json")):
         assert np.allclose(x.R, y.R, atol=1e-9)
+
+
+def test_original_nerf_layout(tmp_path):
+    """The original NeRF sets: camera_angle_x, no w/h/cx/cy, file_path without ".png"."""
+    (tmp_path / "train").mkdir()
+    io.write_png(tmp_path / "train" / "r_0.png", np.zeros((40, 60, 3), np.uint8))
+    M = [[1, 0, 0, 0], [0, 1, 0, 1], [0, 0, 1, 3], [0, 0, 0, 1]]
+    io.write_json(
+        tmp_path / "transforms.json",
+        {"camera_angle_x": 0.5, "frames": [{"file_path": "./train/r_0", "transform_matrix": M}]},
+    )
+    (v,) = formats.read_nerfstudio(tmp_path, io.read_json)
+    c = v.camera
+    assert (c.id, c.width, c.height, v.image.name) == ("r_0", 60, 40, "r_0.png")
+    assert c.K[0, 0] == pytest.approx(30 / np.tan(0.25)) and c.K[1, 1] == c.K[0, 0]
+    assert (c.K[0, 2], c.K[1, 2]) == (29.5, 19.5)
+    scaled = {
+        "camera_angle_x": 0.5,
+        "frames": [{"file_path": "./train/r_0", "transform_matrix": (2 * np.array(M)).tolist()}],
+    }
+    io.write_json(tmp_path / "transforms.json", scaled)
+    with pytest.raises(InputError, match=r"frames\[0\].transform_matrix: a rotation in its first three columns"):
+        formats.read_nerfstudio(tmp_path, io.read_json)
