@@ -20,12 +20,13 @@ READINGS = ("c2w", "gl", "transpose", "degrees", "pixel_corner", "pixel_centre")
 
 
 def _find(folder: Path | None, sv: formats.Source) -> Path | None:
-    """A view's file in ``folder``: ``<id>.*``, its image's name, or its image's file name."""
+    """A view's file in ``folder``: ``<id>.*``, its image's name or file name (or that + ``.png``)."""
     if folder is None:
         return None
     cands = [folder / f"{sv.camera.id}{e}" for e in formats.IMAGE_EXTS]
     if sv.image is not None:
-        cands += [folder / sv.image, folder / sv.image.name, folder / sv.image.with_suffix(".png").name]
+        name = sv.image.name  # COLMAP's masks are <image name>.png
+        cands += [folder / sv.image, folder / name, folder / sv.image.with_suffix(".png").name, folder / f"{name}.png"]
     return next((p for p in cands if p.is_file()), None)
 
 
