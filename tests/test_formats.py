@@ -478,3 +478,14 @@ def test_original_nerf_layout(tmp_path):
     io.write_json(tmp_path / "transforms.json", scaled)
     with pytest.raises(InputError, match=r"frames\[0\].transform_matrix: a rotation in its first three columns"):
         formats.read_nerfstudio(tmp_path, io.read_json)
+
+
+def test_files_found_by_id_or_image_name(tmp_path):
+    from avatar_steps.steps.importers import _find
+
+    sv = formats.Source(Camera("img", 60, 40, np.eye(3), np.eye(3), np.zeros(3)), tmp_path / "x" / "img.jpg")
+    assert _find(tmp_path, sv) is None
+    (tmp_path / "img.jpg.png").write_bytes(b"")  # COLMAP's mask name
+    assert _find(tmp_path, sv) == tmp_path / "img.jpg.png"
+    (tmp_path / "img.png").write_bytes(b"")  # the view id first
+    assert _find(tmp_path, sv) == tmp_path / "img.png"
