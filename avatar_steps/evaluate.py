@@ -120,3 +120,27 @@ def hull_surface_metrics(vertices, faces, truth_vertices, truth_faces, max_faces
         V, F = cluster_vertices(V, F, edge * np.sqrt(len(F) / max_faces))
     m = surface_metrics(V, F, truth_vertices, truth_faces)
     return {"hull_surface_mean_m": m["surface_mean_m"], "hull_surface_p95_m": m["surface_p95_m"]}
+
+
+LIMB_PAIRS = (
+    ("arm", ("l_shoulder", "l_elbow", "l_wrist"), ("r_shoulder", "r_elbow", "r_wrist")),
+    ("leg", ("l_hip", "l_knee", "l_ankle"), ("r_hip", "r_knee", "r_ankle")),
+)
+
+
+def swapped_limbs(joints: dict, truth: dict) -> list:
+    """The limbs (``arm``, ``leg``) whose left and right are swapped against the truth: the
+    joints lie nearer the other side's true joints, by at least 5 cm over the limb."""
+    out = []
+    for name, left, right in LIMB_PAIRS:
+        if not all(k in joints and k in truth for k in left + right):
+            continue
+
+        def dist(a, b):
+            return sum(float(np.linalg.norm(np.asarray(joints[x]) - np.asarray(truth[y]))) for x, y in zip(a, b))
+
+        same = dist(left, left) + dist(right, right)
+        swap = dist(left, right) + dist(right, left)
+        if swap + 0.05 < same:
+            out.append(name)
+    return out

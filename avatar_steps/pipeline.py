@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from avatar_steps import body, color, divide, fit, hull, mapping, reference, silhouette, skeleton, slicing
+from avatar_steps import body, color, divide, fit, hull, mapping, posesearch, reference, silhouette, skeleton, slicing
 from avatar_steps.dataset import Dataset, dataset_cameras, segment_params, segment_views, select_views, view_stubs
 from avatar_steps.errors import InputError
 from avatar_steps.export import JOINT_ORDER, SkinnedAvatar, hanim_parents, skin_weights
@@ -149,16 +149,54 @@ def slice_stage(occ, grid) -> Pose:
     return Pose(sl, extra, None, phantoms, {"slice_moments": time.perf_counter() - t}, occ)
 
 
-def pose_stage(occ, grid) -> Pose:
-    """Slices, tracking and skeleton of a hull (paper section 3.1); a refusal is returned, not raised."""
+def pose_stage(occ, grid, cams=None, masks=None) -> Pose:
+    """Slices, tracking and skeleton of a hull (paper section 3.1); a refusal is returned, not raised.
+
+    Where the geometric skeleton cannot read the hull (a skirt joins the legs, arms merge with the
+    torso) and the views are given, the body model's pose search (:mod:`avatar_steps.posesearch`)
+    finds the pose instead; a hull that is not one standing person stays refused.
+    """
     pose = slice_stage(occ, grid)
     t = time.perf_counter()
     try:
+        if cams is not None and len(cams) < MIN_POSE_VIEWS:
+            # Two silhouettes carve a hull of four-sided cones: no limb can be read from it.
+            raise skeleton.SkeletonError(
+                "views", f"at least {MIN_POSE_VIEWS} views of the subject to find its pose (got {len(cams)})"
+            )
         pose.skeleton = skeleton.fit_skeleton(pose.occupancy, grid, pose.slices)
     except skeleton.SkeletonError as e:
         pose.skeleton = e
     pose.timings["fit_skeleton"] = time.perf_counter() - t
+    sk = pose.skeleton
+    if isinstance(sk, skeleton.SkeletonError) and sk.part not in NOT_SEARCHED and cams is not None:
+        t = time.perf_counter()
+        pose.skeleton = searched_skeleton(sk, cams, masks, pose.occupancy, grid)
+        pose.timings["pose_search"] = time.perf_counter() - t
     return pose
+
+
+# Refusals the pose search does not try to overturn: too few views, no hull, several bodies,
+# too small, lying.
+NOT_SEARCHED = ("views", "hull", "body")
+MIN_POSE_VIEWS = 3
+MIN_SEARCH_IOU = 0.7  # mean silhouette IoU below which the searched body does not explain the views
+
+
+def searched_skeleton(refusal, cams, masks, occ, grid):
+    """The pose search's skeleton, or ``refusal`` (its message extended) when the best posed body
+    does not explain the silhouettes either."""
+    try:
+        ps = posesearch.search_pose(cams, masks, occ, grid.origin, grid.voxel_size)
+    except ValueError as e:
+        return skeleton.SkeletonError(refusal.part, f"{refusal.expected}; nor does the body model fit ({e})")
+    if ps.iou < MIN_SEARCH_IOU:
+        return skeleton.SkeletonError(
+            refusal.part,
+            f"{refusal.expected}; nor does the posed body model explain the silhouettes "
+            f"(mean IoU {ps.iou:.2f}, at least {MIN_SEARCH_IOU} expected)",
+        )
+    return posesearch.as_skeleton(ps)
 
 
 def skeleton_or_fail(sk, where):
@@ -341,7 +379,7 @@ def run_pipeline(ds: Dataset, options: Options = Options(), avatar: bool = True)
     t = time.perf_counter()
     hmesh = hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
     timings["hull_mesh"] = time.perf_counter() - t
-    pose = pose_stage(h.occupancy, h.grid)
+    pose = pose_stage(h.occupancy, h.grid, cams, masks)
     timings.update(pose.timings)
     rec = Reconstruction(cams, masks, h, hmesh, pose, timings=timings)
     if not avatar or isinstance(pose.skeleton, Exception):

@@ -31,6 +31,13 @@ class SegmentParams:
     keep_fraction : float
         Components at least this fraction of the largest are kept too (a body that the
         threshold cut in two at a belt of background-like colour).
+    faint_threshold, faint_sigma : float
+        The second, faint test (:func:`faint_difference`): where the difference averaged over a
+        Gaussian window of ``faint_sigma`` pixels exceeds ``faint_threshold`` (Lab units), a pixel
+        joined to the subject is subject too. 0 for either turns the test off. The threshold
+        rises to ``faint_noise`` times the faint difference's 99th percentile over the background
+        away from the subject (a plate that does not match the empty scene within noise: shadows,
+        compression, a changed light), and the test is off where that reaches ``threshold``.
     """
 
     threshold: float = 12.0
@@ -39,6 +46,12 @@ class SegmentParams:
     close_px: int = 1
     hole_px: int = 300
     keep_fraction: float = 0.15
+    faint_threshold: float = 3.0
+    faint_sigma: float = 2.0
+    faint_noise: float = 4.0
+
+
+FAINT_AWAY_PX = 20  # background pixels this far from the subject measure the plate's own mismatch
 
 
 def match_exposure(image: np.ndarray, plate: np.ndarray) -> np.ndarray:
@@ -73,12 +86,53 @@ def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: flo
     return np.sqrt(d2, out=d2)
 
 
-def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = SegmentParams()) -> np.ndarray:
-    """Silhouette (H, W) bool of the subject in ``image`` against its background ``plate``."""
+def faint_difference(image: np.ndarray, plate: np.ndarray, strong: np.ndarray, sigma: float, lightness_weight=0.5):
+    """The weighted Lab difference (H, W) float32 of image and plate, averaged as a vector over a
+    Gaussian window of ``sigma`` pixels among the pixels that are not ``strong``.
+
+    A light garment before a light plate differs from it by a few Lab units per pixel, no more
+    than the sensor's noise; but its difference has one sign over the whole garment while the
+    noise's averages away (by about ``1 / (2 sigma)``). Leaving the strongly different pixels out
+    of the average keeps the subject's edges from bleeding into the background around it.
+    """
     import cv2
 
-    d = color_difference(image, match_exposure(image, plate), params.lightness_weight)
-    fg = (d > params.threshold).astype(np.uint8)
+    a = cv2.cvtColor(image, cv2.COLOR_RGB2LAB).astype(np.float32)
+    d = a - cv2.cvtColor(plate, cv2.COLOR_RGB2LAB).astype(np.float32)
+    d[..., 0] *= (100.0 / 255.0) * np.where(d[..., 0] < 0, lightness_weight, 1.0)
+    w = (~strong).astype(np.float32)
+    den = cv2.GaussianBlur(w, (0, 0), sigma)
+    num = cv2.GaussianBlur(d * w[..., None], (0, 0), sigma)
+    avg = num / np.maximum(den, 1e-3)[..., None]
+    return np.sqrt(np.einsum("hwc,hwc->hw", avg, avg))
+
+
+def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = SegmentParams()) -> np.ndarray:
+    """Silhouette (H, W) bool of the subject in ``image`` against its background ``plate``:
+    the pixels that differ strongly from the plate, and those that differ faintly but
+    consistently (:func:`faint_difference`) and touch them (hysteresis)."""
+    import cv2
+
+    plate = match_exposure(image, plate)
+    d = color_difference(image, plate, params.lightness_weight)
+    strong = d > params.threshold
+    fg = strong.astype(np.uint8)
+    if params.faint_threshold > 0 and params.faint_sigma > 0 and strong.any():
+        # Darkening does not count: a shadow on the floor darkens the plate and nothing else.
+        faint = faint_difference(image, plate, strong, params.faint_sigma, 0.0)
+        cand = _touching(strong, faint > params.faint_threshold)
+
+        # The background's own faint level: away from the strong pixels and from the candidate
+        # (and its blurred rim). A plate that matches the empty scene only to more than noise
+        # raises the threshold, or turns the test off.
+        def grow(m, r):
+            return cv2.dilate(m.astype(np.uint8), np.ones((2 * r + 1,) * 2, np.uint8)) > 0
+
+        away = ~grow(strong, FAINT_AWAY_PX) & ~grow(cand, int(np.ceil(3 * params.faint_sigma)))
+        level = float(np.percentile(faint[away], 99)) if away.sum() >= 1000 else np.inf
+        t = max(params.faint_threshold, params.faint_noise * level)
+        if t < params.threshold:
+            fg = _touching(strong, faint > t).astype(np.uint8)
     if params.open_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.open_px + 1,) * 2)
         fg = cv2.morphologyEx(fg, cv2.MORPH_OPEN, k)
@@ -86,6 +140,17 @@ def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = Segmen
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.close_px + 1,) * 2)
         fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, k)
     return clean_mask(fg.astype(bool), params.hole_px, params.keep_fraction)
+
+
+def _touching(seeds: np.ndarray, cand: np.ndarray) -> np.ndarray:
+    """``seeds`` and the 8-connected components of ``seeds | cand`` that contain a seed."""
+    import cv2
+
+    n, lab = cv2.connectedComponents((seeds | cand).astype(np.uint8), connectivity=8)
+    touched = np.zeros(n, bool)
+    touched[np.unique(lab[seeds])] = True
+    touched[0] = False
+    return touched[lab]
 
 
 def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15) -> np.ndarray:

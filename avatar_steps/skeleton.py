@@ -111,6 +111,8 @@ class Skeleton:
     parts: dict  # part name -> centroid curve (k, 3) used for its lines
     forward: np.ndarray  # unit facing direction (horizontal)
     height: float
+    source: str = "skeleton"  # "skeleton" (read from the slices) or "search" (the body model's pose search)
+    search: dict | None = None  # the pose search's ranking of its hypotheses, where it ran
 
 
 @dataclass
@@ -413,6 +415,8 @@ def skeleton_to_json(sk: Skeleton) -> dict:
         },
         "forward": sk.forward.tolist(),
         "height_m": float(sk.height),
+        "source": sk.source,
+        **({"search": sk.search} if sk.search is not None else {}),
     }
 
 
@@ -423,3 +427,4 @@ def joint_errors(joints: dict, truth: dict, names=EVAL_JOINTS) -> dict:
         for k in names
         if k in joints and k in truth
     }
+

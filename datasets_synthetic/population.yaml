@@ -1,12 +1,17 @@
-# A population of 100 subjects drawn from a seed: phenotypes, poses and clothing colours within
-# ranges, about half of them in garments and hair drawn from the outfits below (from each
-# member's own random stream: the others are drawn as they were before outfits existed), each
-# rendered from 16 views at 22.5 degree steps (the sweeps take views evenly from them). `python -m avatar_steps render datasets_synthetic/population.yaml OUT --member K`
-# renders subject K; a config names it as {name: pop_07, spec: ..., member: 7}.
+# A population of 100 standing subjects drawn from a seed (avatar_steps/population.py): phenotypes,
+# arms from against the torso to above the shoulders, elbows bent up to 100 degrees, hands on hips,
+# one leg forwards or back with its knee bent, the torso turned and leant, any facing, clothing
+# colours, about half of them in garments and hair from the outfits below; each rendered from a
+# ring of 16 cameras at 22.5 degree steps jittered by up to 10 degrees, at drawn heights, focal
+# lengths and image sizes (the sweeps take views evenly from them). Even members calibrate (the
+# pose stage's constants may be set on them), odd members evaluate (reported only: no constant is
+# chosen by looking at them). `python -m avatar_steps render datasets_synthetic/population.yaml
+# OUT --member K` renders subject K; a config names it as {name: pop_07, spec: ..., member: 7}.
 population:
   name: pop
   count: 100
   seed: 2024
+  split: parity                     # even members: calibration; odd members: evaluation (reported only)
   base:
     seed: 0
     subject: {texture: 0.04}
@@ -23,10 +28,18 @@ population:
       weight: [0.3, 0.7]
       height: [0.3, 0.7]
       proportions: [0.4, 0.6]
-    arm_abduction_deg: [-5, 25]     # both upper arms out (+) or in (-) from the rest A-pose
-    elbow_deg: [0, 20]
-    leg_abduction_deg: [0, 8]
-    yaw_deg: [-40, 40]
+    arm_abduction_deg: [-12, 80]    # each upper arm from against the torso (-) to above the shoulder
+    elbow_deg: [0, 100]
+    elbow_forward: 0.5              # the share of elbows bent forwards (the others out, sideways)
+    hands_on_hips: 0.1
+    leg_abduction_deg: [0, 10]
+    leg_swing_deg: [-25, 25]        # one leg forwards (+) or back (-)
+    knee_deg: [0, 40]               # that leg's knee
+    torso_turn_deg: [-30, 30]
+    torso_lean_deg: [0, 15]         # in a direction drawn uniformly
+    yaw_deg: [-180, 180]            # any facing
+    cameras: {azimuth_jitter_deg: 10, height_m: [0.8, 1.6], focal_px: [450, 900]}
+    image: {sizes: [[256, 512], [240, 480], [320, 640]]}
     clothing:
       skin: [[170, 120, 90], [235, 195, 170]]
       top: [[20, 20, 60], [200, 80, 80]]

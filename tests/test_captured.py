@@ -7,7 +7,7 @@ import pytest
 import yaml
 from conftest import REPO, run_cli
 
-from avatar_steps import calibrate, io, synthetic
+from avatar_steps import calibrate, io, population, synthetic
 
 SPECS = REPO / "datasets_synthetic"
 
@@ -82,9 +82,9 @@ def test_pipeline_on_roberto(roberto, tmp_path):
 
 def test_population_members():
     data = yaml.safe_load((SPECS / "population.yaml").read_text())
-    a = synthetic.population_member(data, 3, "p")
-    b = synthetic.population_member(data, 3, "p")
-    c = synthetic.population_member(data, 4, "p")
+    a = population.population_member(data, 3, "p")
+    b = population.population_member(data, 3, "p")
+    c = population.population_member(data, 4, "p")
     assert a == b and a != c and a["name"] == "pop_03"
     spec = synthetic.parse_spec(a, "p")
     assert len(spec.cameras) == 16

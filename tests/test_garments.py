@@ -15,17 +15,18 @@ import pytest
 import trimesh
 import yaml
 
-from avatar_steps import evaluate, garments, io, synthetic
+from avatar_steps import evaluate, garments, io, population, synthetic
 from avatar_steps.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
 CLOTHED = ["clothed_tshirt", "clothed_jacket", "clothed_skirt", "clothed_dress", "clothed_coat"]
 
-# sha256 over "path sha256" lines of every file of the folder, rendered by the code before
-# garments existed (a33d2b8) on the project's 2-core reference machine (Mesa llvmpipe).
+# sha256 over "path sha256" lines of every file of the folder, rendered on the project's 2-core
+# reference machine (Mesa llvmpipe): wolf by the code before garments existed (a33d2b8), the
+# population's member 2 (unclothed) since the population's draws were widened.
 UNCLOTHED_DIGESTS = {
     ("wolf", None): "c89d816405cf266aacabd2127d8bafc7c8713cfbf97797d98fd0196f1c2450a7",
-    ("population", 2): "96d773144faf1937ad3fa2d94de3a24a2fa0af9bb3156071d8e102503fefc08d",
+    ("population", 2): "20b4e675cea2a278197121d060d1fa2a2b1f75933cc826ba95e45afc5b8fe61a",
 }
 
 
@@ -42,7 +43,7 @@ def render(name: str, out: Path, member=None):
     rel = f"datasets_synthetic/{name}.yaml"
     data = io.read_yaml(REPO / rel)
     if member is not None:
-        data = synthetic.population_member(data, member, rel)
+        data = population.population_member(data, member, rel)
     spec = synthetic.parse_spec(data, rel)
     t = time.perf_counter()
     ds = synthetic.render_spec(spec)
@@ -232,7 +233,7 @@ def test_population_outfits_leave_the_unclothed_members_as_they_were():
     del bare["population"]["outfits"]
     clothed = 0
     for m in range(40):
-        a, b = synthetic.population_member(data, m, "p"), synthetic.population_member(bare, m, "p")
+        a, b = population.population_member(data, m, "p"), population.population_member(bare, m, "p")
         if "garments" in a["subject"]:
             clothed += 1
             spec = synthetic.parse_spec(a, "p")  # the drawn garments are a valid spec

@@ -194,7 +194,7 @@ def test_failed_rerun_keeps_the_earlier_run(ds, good_run, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(good_run, run)
     before = digest(run)
-    fails(["reconstruct", ds, run, "--resolution", "32"], 2, "skeleton.feet", "nothing written")
+    fails(["reconstruct", ds, run, "--views", "2"], 2, "skeleton.views", "nothing written")
     assert digest(run) == before
     complete(run)
     no_leftovers(tmp_path)

@@ -59,3 +59,50 @@ def test_given_masks_are_used(tmp_path, wolf):
     masks = segment_views(ds, cams[:2], SegmentParams())
     assert np.array_equal(masks[0], given)
     assert masks[1].sum() > 5000  # the other view is still segmented
+
+
+def _noisy(img, sigma, seed):
+    rng = np.random.default_rng(seed)
+    return np.clip(img + rng.normal(0, sigma, img.shape), 0, 255).astype(np.uint8)
+
+
+def test_faint_garment_joined_to_the_subject():
+    """A light shirt a few Lab units off a light plate (under the strong threshold, over the noise
+    once averaged) is kept where it touches the strongly different subject, and only there."""
+    plate = np.full((240, 200, 3), (178, 178, 172), np.float64)
+    img = plate.copy()
+    img[100:190, 40:80] = (40, 50, 90)  # trousers: strong
+    img[30:100, 30:90] = (191, 191, 182)  # a light shirt, about 5 Lab units off the plate
+    img[200:208, 150:158] = (191, 191, 182)  # the same colour, apart from the subject: background
+    truth = np.zeros((240, 200), bool)
+    truth[100:190, 40:80] = truth[30:100, 30:90] = True
+    plate_n, img_n = _noisy(plate, 1.5, 1), _noisy(img, 1.5, 2)
+    on = segment(img_n, plate_n, SegmentParams())
+    off = segment(img_n, plate_n, SegmentParams(faint_threshold=0))
+    iou = lambda m: (m & truth).sum() / (m | truth).sum()  # noqa: E731
+    assert iou(on) >= 0.97 and iou(off) <= 0.6, (iou(on), iou(off))
+    assert not on[200:208, 150:158].any()
+
+
+def test_faint_test_off_where_the_plate_does_not_match():
+    """A plate that differs from the empty scene by more than noise (here a strong, smooth drift
+    over the whole background) turns the faint test off: the background is not flooded."""
+    plate = np.full((200, 120, 3), (178, 178, 172), np.float64)
+    img = plate.copy()
+    img[100:190, 40:80] = (40, 50, 90)
+    yy = np.linspace(0, 1, 200)[:, None, None]
+    drift = img + 9.0 * np.sin(9 * yy) * np.array([1.0, 0.2, -0.6])  # a changed light, patchy
+    m = segment(_noisy(drift, 1.5, 3), _noisy(plate, 1.5, 4), SegmentParams())
+    truth = np.zeros((200, 120), bool)
+    truth[100:190, 40:80] = True
+    assert (m & ~truth).sum() < 200, (m & ~truth).sum()
+
+
+def test_shadow_touching_the_feet_stays_background():
+    """A shadow darkens the plate and changes nothing else: the faint test does not take it."""
+    plate = np.full((240, 200, 3), (150, 150, 145), np.float64)
+    img = plate.copy()
+    img[60:190, 80:120] = (40, 50, 90)
+    img[185:200, 120:170] *= 0.85  # a soft shadow on the floor beside the feet
+    m = segment(_noisy(img, 1.5, 5), _noisy(plate, 1.5, 6), SegmentParams())
+    assert not m[188:200, 125:170].any()

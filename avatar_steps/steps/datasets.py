@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from avatar_steps import calibrate, io, synthetic
+from avatar_steps import calibrate, io, population, synthetic
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset, dataset_cameras, segment_params, segment_views, view_sizes, view_stubs
 from avatar_steps.errors import require
@@ -19,7 +19,7 @@ def cmd_render(args) -> None:
     data = io.read_yaml(spec_path)
     if "population" in data:
         require(args.member is not None, spec_path, "population", "a --member K to render (a population spec)")
-        data = synthetic.population_member(data, args.member, spec_path)
+        data = population.population_member(data, args.member, spec_path)
     spec = synthetic.parse_spec(data, spec_path, heldout=args.heldout)
     t = time.perf_counter()
     ds = synthetic.render_spec(spec, progress=True)

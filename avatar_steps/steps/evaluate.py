@@ -71,6 +71,19 @@ def body_metrics(run: Path, ds: Dataset | None) -> dict:
     return out
 
 
+def pose_metrics(ds: Dataset, sk: dict) -> dict:
+    """The skeleton's joint errors (:func:`skeleton_metrics`), where the pose came from
+    (``pose_source``: ``skeleton`` or ``search``) and, after a search, its winner's silhouette IoU."""
+    out = skeleton_metrics(ds, sk["joints"])
+    p = ds.root / "gt" / "joints.json"
+    if p.is_file():  # a skeleton whose left and right are swapped is worse than a refusal
+        out["swapped_limbs"] = evaluate.swapped_limbs(sk["joints"], io.read_json(p)["joints"])
+    out["pose_source"] = sk.get("source", "skeleton")
+    if "search" in sk:
+        out["pose_search_iou"] = sk["search"]["silhouette_iou"]
+    return out
+
+
 def skeleton_metrics(ds: Dataset, joints: dict) -> dict:
     """``mpjpe_m`` over the 14 evaluation joints and ``joint_errors_m`` against gt/joints.json."""
     p = ds.root / "gt" / "joints.json"
@@ -224,7 +237,7 @@ def cmd_evaluate(args) -> None:
     metrics = hull_metrics(ds, occ, origin, vs)
     metrics.update(hull_surface_metrics(run, ds))
     if (run / rf.SKELETON).is_file():
-        metrics.update(skeleton_metrics(ds, io.read_json(run / rf.SKELETON)["joints"]))
+        metrics.update(pose_metrics(ds, io.read_json(run / rf.SKELETON)))
     metrics.update(reference_metrics(run, ds))
     metrics.update(avatar_metrics(run, ds))
     metrics.update(calibration_metrics(run, ds))

@@ -34,14 +34,21 @@ def cmd_skeleton(args) -> None:
     run = Path(args.run)
     require((run / rf.SLICES).is_file(), run / rf.SLICES, "(file)", "slices.json from the slice_moments stage")
     occ, grid = rf.read_hull_grid(run)
+    # The views, where the run has them, for the pose search (where the slices do not show the
+    # limbs); a bare hull gets the geometric skeleton alone.
+    cams = masks = None
+    if (run / rf.CAMERAS).is_file() and (run / rf.MASKS).is_dir():
+        cams = rf.read_cameras(run)
+        masks = rf.read_masks(run, cams)
     # The tracked slices are recomputed from the hull (deterministic, ~40 ms at 128^3)
     # rather than parsed back from slices.json, which is the report of them.
-    pose = pose_stage(occ, grid)
+    pose = pose_stage(occ, grid, cams, masks)
     sk = skeleton_or_fail(pose.skeleton, run / rf.HULL)
     data = skeleton.skeleton_to_json(sk)
-    data["elapsed_s"] = pose.timings["fit_skeleton"]
+    data["elapsed_s"] = pose.timings["fit_skeleton"] + pose.timings.get("pose_search", 0.0)
     io.write_json(run / rf.SKELETON, data)
-    info(f"skeleton: {len(sk.joints)} joints, body {sk.height:.2f} m, facing {np.round(sk.forward, 2).tolist()}")
+    how = "" if sk.source == "skeleton" else f" (the body model's pose search: {sk.search['winner']})"
+    info(f"skeleton: {len(sk.joints)} joints, body {sk.height:.2f} m, facing {np.round(sk.forward, 2).tolist()}{how}")
 
 
 def cmd_figures(args) -> None:
@@ -74,7 +81,7 @@ def add_parser(sub) -> None:
     p.set_defaults(func=cmd_slices)
 
     p = sub.add_parser("skeleton", help="skeleton.json: the 18-limb HAnim skeleton fitted to the hull")
-    p.add_argument("run", help="a run folder with hull.npz and slices.json")
+    p.add_argument("run", help="a run folder with hull.npz and slices.json (and cameras.json, masks/ for the pose search)")
     p.set_defaults(func=cmd_skeleton)
 
     p = sub.add_parser("figures", help="pose figures (the paper's figures 14 and 6) as PNG")

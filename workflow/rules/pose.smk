@@ -26,6 +26,8 @@ rule fit_skeleton:
     input:
         hull=rules.visual_hull.output.hull,
         slices=rules.slice_moments.output.slices,
+        masks=rules.visual_hull.output.masks,  # the pose search fits the body model to them
+        cameras=rules.visual_hull.output.cameras,
     output:
         skeleton=run_file(rf.SKELETON),
     params:

@@ -43,6 +43,12 @@ properties:
       name: {type: string, pattern: "^[A-Za-z0-9_-]+(?![\\s\\S])", description: "letters, digits, '_' and '-'"}
       count: {type: integer, minimum: 1, maximum: 10000}
       seed: {type: integer, minimum: 0}
+      split:
+        enum: [parity, none]
+        description: >
+          the fixed rule that splits the members into a calibration half (thresholds may be set
+          on it) and an evaluation half (reported only): parity (the default) puts even members
+          in calibration and odd ones in evaluation; none puts every member in evaluation
       outfits:
         type: object
         additionalProperties: false
@@ -75,10 +81,32 @@ properties:
               weight: {$ref: "#/$defs/unit_range"}
               height: {$ref: "#/$defs/unit_range"}
               proportions: {$ref: "#/$defs/unit_range"}
-          arm_abduction_deg: {$ref: "#/$defs/range"}
-          elbow_deg: {$ref: "#/$defs/range"}
+          arm_abduction_deg: {$ref: "#/$defs/range", description: "each upper arm out (+) or in (-) from the rest A-pose, degrees, drawn per arm"}
+          elbow_deg: {$ref: "#/$defs/range", description: "each elbow's bend, degrees"}
+          elbow_forward: {type: number, minimum: 0, maximum: 1, description: "the probability that an elbow bends forwards rather than in the frontal plane"}
+          hands_on_hips: {type: number, minimum: 0, maximum: 1, description: "the probability of both hands on the hips"}
           leg_abduction_deg: {$ref: "#/$defs/range"}
+          leg_swing_deg: {$ref: "#/$defs/range", description: "one leg (left or right) forwards (+) or back (-), degrees"}
+          knee_deg: {$ref: "#/$defs/range", description: "that leg's knee bend, degrees"}
+          torso_turn_deg: {$ref: "#/$defs/range", description: "the torso turned about the spine over the hips, degrees"}
+          torso_lean_deg: {$ref: "#/$defs/range", description: "the torso leant in a direction drawn uniformly, degrees"}
           yaw_deg: {$ref: "#/$defs/range"}
+          cameras:
+            type: object
+            additionalProperties: false
+            description: the ring of cameras; its distance follows the focal length and the image height
+            properties:
+              azimuth_jitter_deg: {type: number, minimum: 0, maximum: 45}
+              height_m: {$ref: "#/$defs/range"}
+              focal_px: {$ref: "#/$defs/range"}
+          image:
+            type: object
+            additionalProperties: false
+            properties:
+              sizes:
+                type: array
+                minItems: 1
+                items: {type: array, items: {type: integer, minimum: 64, maximum: 4096}, minItems: 2, maxItems: 2}
           clothing:
             type: object
             description: per group or body part, the lowest and the highest RGB

@@ -1,0 +1,228 @@
+"""Beyond the paper: the pose found by the body model where the geometric skeleton cannot read the hull.
+
+The geometric skeleton (:mod:`avatar_steps.skeleton`, paper section 3.1) reads limbs from the
+hull's slices: two legs that split at a crotch, arms that stand clear of the torso. A dress or a
+skirt joins the legs, a coat hides the crotch, arms held against the torso merge with it. There
+the body model itself is posed from several starting hypotheses and fitted to every silhouette by
+the fit method's robust least squares (:func:`avatar_steps.fit.fit_body`); the hypothesis with the
+lowest robust cost wins. Left and right come out of the fit, against the silhouettes of the
+labelled model, never from the order in which blobs were found.
+
+The hypotheses (:func:`hypotheses`): the facing from the hull's horizontal principal axes at
+chest height (the shoulders' line runs left-right, so the body faces along one of the two
+perpendiculars; the other two directions are tried as well when the chest's cross-section is
+nearly round), arms down or held out, scaled to the hull's height and stood on its floor at its
+centre. The geometric skeleton, where it was found, is one more hypothesis.
+
+Frames: world metres, +Y up, the subject standing on the hull's lowest voxels.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from avatar_steps import body as body_mod
+from avatar_steps import fit, mapping
+from avatar_steps.skeleton import LIMBS, Skeleton
+
+START_SHAPE = (0.5,) * 6  # the phenotype every hypothesis starts from
+ARM_ABDUCTION_DEG = (0.0, 35.0)  # upper arms down at the rest A-pose, or held out
+SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
+FINAL_ITERATIONS = 8  # for the winner, from where its short fit ended
+ROUND_CHEST = 1.3  # chest cross-sections with axes closer than this ratio: every facing is tried
+CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
+# The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
+# transforms and outlines cost a quarter); the winner is fitted on at full size.
+SEARCH_SCALE = 0.5
+MIN_SEARCH_SIDE = 100  # pixels: views are not scaled below this on their shorter side
+
+
+@dataclass
+class Hypothesis:
+    """One start of the search and where its short fit ended."""
+
+    name: str  # "skeleton" (the geometric one) or "yaw <deg>, arms <deg>"
+    start: dict  # shape, body_pose (64, 3), scale, rotation (3, 3), translation (3,)
+    cost: float = float("inf")  # robust cost after the short fit (pixels^2 / 2)
+    rms_px: float = float("inf")
+    result: object = None  # fit.FitResult
+
+
+@dataclass
+class PoseSearch:
+    """The search's result: the winner's fitted joints and the ranking of every hypothesis."""
+
+    joints: dict  # HAnim joints of the fitted body, world metres
+    forward: np.ndarray  # (3,) unit facing, horizontal
+    height: float  # floor to head top, metres
+    fit: object  # fit.FitResult of the winner (after its final iterations)
+    winner: str
+    hypotheses: list = field(default_factory=list)  # [{"name", "cost", "rms_px"}], in the order tried
+    iou: float = 0.0  # mean silhouette IoU of the winner's body
+    elapsed_s: float = 0.0
+
+    def summary(self) -> dict:
+        return {
+            "winner": self.winner,
+            "silhouette_iou": self.iou,
+            "rms_px": float(self.fit.rms_px),
+            "hypotheses": self.hypotheses,
+            "elapsed_s": self.elapsed_s,
+        }
+
+
+def hull_frame(occupancy: np.ndarray, origin, voxel_size: float):
+    """(floor y, height, centre (x, z), left-right axis (2,) in x-z, axis ratio) of a standing hull.
+
+    The axis is the major principal axis of the hull's horizontal cross-section over the chest
+    band (:data:`CHEST_BAND`); the ratio is its semi-axes' (>= 1: near 1 the facing is ambiguous).
+    """
+    ijk = np.argwhere(occupancy)
+    X = np.asarray(origin, float) + (ijk + 0.5) * voxel_size
+    y0, y1 = float(X[:, 1].min() - 0.5 * voxel_size), float(X[:, 1].max() + 0.5 * voxel_size)
+    H = y1 - y0
+    band = X[(X[:, 1] > y0 + CHEST_BAND[0] * H) & (X[:, 1] < y0 + CHEST_BAND[1] * H)][:, [0, 2]]
+    if len(band) < 10:
+        band = X[:, [0, 2]]
+    c = band.mean(0)
+    w, v = np.linalg.eigh(np.cov((band - c).T))
+    ratio = float(np.sqrt(max(w[1], 1e-12) / max(w[0], 1e-12)))
+    return y0, H, c, v[:, 1], ratio
+
+
+def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_deg: float) -> dict:
+    """The body model at :data:`START_SHAPE`, arms ``arms_deg`` out, turned to face ``yaw_deg``
+    (about +Y, 0 facing +Z), scaled to ``height`` and stood on the floor with its hips above
+    ``centre_xz``: the fit's start (``aligned.json``'s fields)."""
+    rot = {"upperarm01.L": (0.0, 0.0, -arms_deg), "upperarm01.R": (0.0, 0.0, arms_deg)} if arms_deg else None
+    posed = body_mod.pose_body(START_SHAPE, rotations_deg=rot)
+    J = body_mod.hanim_joints(posed.transforms, posed.vertices)
+    scale = height / float(J["head_top"][1] - posed.vertices[:, 1].min())
+    R = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()
+    foot = posed.vertices[:, 1].min()
+    root = np.array([J["HumanoidRoot"][0], foot, J["HumanoidRoot"][2]])
+    t = np.array([centre_xz[0], floor_y, centre_xz[1]]) - scale * (R @ root)
+    return {
+        "shape": list(START_SHAPE),
+        "body_pose": posed.params["body_pose"][0],
+        "scale": scale,
+        "rotation": R,
+        "translation": t,
+    }
+
+
+def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | None = None) -> list:
+    """The search's starts (:class:`Hypothesis`): ``start`` (the geometric skeleton's aligned
+    reference, when there is one) first, then facings from the hull's chest axis by arm poses."""
+    y0, H, c, axis, ratio = hull_frame(occupancy, origin, voxel_size)
+    # Facing cross(left, up) = (-az, 0, ax) for the left-right axis (ax, az); its yaw about +Y
+    # (0 faces +Z, 90 faces +X). Which way along the axis is left is what the search finds.
+    base = float(np.degrees(np.arctan2(-axis[1], axis[0])))
+    turns = (0.0, 180.0, 90.0, 270.0) if ratio < ROUND_CHEST else (0.0, 180.0)
+    out = [Hypothesis("skeleton", start)] if start is not None else []
+    for turn in turns:
+        for arms in ARM_ABDUCTION_DEG:
+            yaw = (base + turn) % 360.0
+            out.append(Hypothesis(f"yaw {round(yaw) % 360}, arms {arms:.0f}", start_state(H, y0, c, yaw, arms)))
+    return out
+
+
+def scaled_views(cameras, masks, scale: float = SEARCH_SCALE):
+    """The views at ``scale`` (cameras and masks, a mask pixel kept where over half of it is
+    inside), or as they are where that would make a side shorter than :data:`MIN_SEARCH_SIDE`."""
+    import cv2
+
+    out_c, out_m = [], []
+    for cam, m in zip(cameras, masks):
+        w, h = round(cam.width * scale), round(cam.height * scale)
+        if min(w, h) < MIN_SEARCH_SIDE:
+            out_c.append(cam)
+            out_m.append(m)
+            continue
+        out_c.append(cam.with_size(w, h))
+        out_m.append(cv2.resize(m.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA) > 0.5)
+    return out_c, out_m
+
+
+def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
+    s = h.start
+    res = fit.fit_body(
+        cameras,
+        masks,
+        s["shape"],
+        s["body_pose"],
+        s["scale"],
+        s["rotation"],
+        s["translation"],
+        max_iterations=iterations,
+        fields=fields,
+    )
+    return res if np.all(np.isfinite(res.vertices)) and np.isfinite(res.cost[-1]) else None
+
+
+def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dict | None = None) -> PoseSearch:
+    """The pose of the body model that best explains the silhouettes, from :func:`hypotheses`.
+
+    Parameters
+    ----------
+    cameras, masks : the views; masks (H, W) bool.
+    occupancy, origin, voxel_size : the main body's visual hull (X, Y, Z) bool and its grid.
+    start : the geometric skeleton's aligned reference (``aligned.json``'s fields), or None.
+
+    Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit; the lowest robust cost
+    wins and is fitted on for :data:`FINAL_ITERATIONS`. Raises ValueError when no hypothesis
+    gives a finite body (cameras that do not look at the hull).
+    """
+    from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
+
+    t = time.perf_counter()
+    small_cams, small_masks = scaled_views(cameras, masks)
+    small_fields = mapping.silhouette_fields(small_masks)
+    tried = hypotheses(occupancy, origin, voxel_size, start)
+    for h in tried:
+        res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
+        if res is not None:
+            h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
+    best = min(tried, key=lambda h: h.cost)
+    if best.result is None:
+        raise ValueError("no posed body model gives a finite projection in every view")
+    r = best.result
+    cont = Hypothesis(
+        best.name,
+        {
+            "shape": r.shape,
+            "body_pose": r.body_pose,
+            "scale": r.similarity["scale"],
+            "rotation": r.similarity["rotation"],
+            "translation": r.similarity["translation"],
+        },
+    )
+    final = _fit(cont, cameras, masks, mapping.silhouette_fields(masks), FINAL_ITERATIONS) or r
+    sil = reference.silhouettes(final.vertices, body_mod.rig().faces, cameras)
+    iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
+    J = final.joints
+    left = np.asarray(J["l_hip"]) - np.asarray(J["r_hip"])
+    fwd = np.cross(left, [0.0, 1.0, 0.0])
+    fwd[1] = 0.0
+    fwd /= max(np.linalg.norm(fwd), 1e-12)
+    y0 = hull_frame(occupancy, origin, voxel_size)[0]
+    return PoseSearch(
+        {k: np.asarray(v, float) for k, v in J.items()},
+        fwd,
+        float(J["head_top"][1] - y0),
+        final,
+        best.name,
+        [{"name": h.name, "cost": h.cost, "rms_px": h.rms_px} for h in tried],
+        iou,
+        time.perf_counter() - t,
+    )
+
+
+def as_skeleton(ps: PoseSearch) -> Skeleton:
+    """The search's joints as the pose stage's :class:`avatar_steps.skeleton.Skeleton` (the 18
+    limbs; no body-part boundaries or centroid curves: those are the slices', not the model's)."""
+    return Skeleton(dict(ps.joints), LIMBS, {}, {}, ps.forward, ps.height, "search", ps.summary())

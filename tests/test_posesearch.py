@@ -1,0 +1,92 @@
+"""The body model's pose search: where the geometric skeleton cannot read the hull, and left/right."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from conftest import REPO
+
+from avatar_steps import evaluate, hull, pipeline, posesearch, skeleton, synthetic
+
+
+def _render(name, views=8):
+    p = REPO / "datasets_synthetic" / f"{name}.yaml"
+    ds = synthetic.render_spec(synthetic.parse_spec(yaml.safe_load(p.read_text()), p))
+    idx = np.linspace(0, len(ds.cameras), views, endpoint=False).astype(int)
+    return ds, [ds.cameras[i] for i in idx], [ds.masks[i] for i in idx]
+
+
+def _mpjpe(joints, truth):
+    return float(np.mean(list(skeleton.joint_errors(joints, truth).values())))
+
+
+@pytest.fixture(scope="module")
+def dress():
+    ds, cams, masks = _render("clothed_dress")
+    h = hull.visual_hull(cams, masks, 128)
+    return ds, cams, masks, h
+
+
+def test_a_dress_gets_its_pose_from_the_search(dress):
+    """The dress joins the legs: the geometric skeleton finds no crotch; the search poses the body."""
+    ds, cams, masks, h = dress
+    assert isinstance(pipeline.pose_stage(h.occupancy, h.grid).skeleton, skeleton.SkeletonError)
+    pose = pipeline.pose_stage(h.occupancy, h.grid, cams, masks)
+    sk = pose.skeleton
+    assert isinstance(sk, skeleton.Skeleton) and sk.source == "search", sk
+    assert _mpjpe(sk.joints, ds.body.joints) <= 0.04
+    assert evaluate.swapped_limbs(sk.joints, ds.body.joints) == []
+    ranked = sk.search["hypotheses"]
+    assert len(ranked) >= 4 and sk.search["silhouette_iou"] >= pipeline.MIN_SEARCH_IOU
+    data = skeleton.skeleton_to_json(sk)
+    assert data["source"] == "search" and data["search"]["winner"] == sk.search["winner"]
+
+
+def test_the_search_tells_left_from_right(wolf_views, wolf):
+    """On the unclothed wolf the search alone (no geometric skeleton) finds the joints and their sides."""
+    import json
+
+    cams, masks, _ = wolf_views
+    truth = json.loads((wolf / "gt" / "joints.json").read_text())["joints"]
+    h = hull.visual_hull(cams, masks, 128)
+    occ, _ = skeleton.main_body(h.occupancy, h.grid.voxel_size)
+    ps = posesearch.search_pose(cams, masks, occ, h.grid.origin, h.grid.voxel_size)
+    assert _mpjpe(ps.joints, truth) <= 0.03
+    assert evaluate.swapped_limbs(ps.joints, truth) == []
+    # The facing's mirror image fitted worse: the ranking is not a tie.
+    costs = sorted(x["cost"] for x in ps.hypotheses)
+    assert costs[1] > 1.3 * costs[0]
+
+
+def test_swapped_limbs_are_named():
+    truth = {
+        "l_shoulder": [0.2, 1.4, 0],
+        "l_elbow": [0.3, 1.2, 0],
+        "l_wrist": [0.35, 1.0, 0],
+        "r_shoulder": [-0.2, 1.4, 0],
+        "r_elbow": [-0.3, 1.2, 0],
+        "r_wrist": [-0.35, 1.0, 0],
+        "l_hip": [0.1, 0.9, 0],
+        "l_knee": [0.1, 0.5, 0],
+        "l_ankle": [0.1, 0.1, 0],
+        "r_hip": [-0.1, 0.9, 0],
+        "r_knee": [-0.1, 0.5, 0],
+        "r_ankle": [-0.1, 0.1, 0],
+    }
+    assert evaluate.swapped_limbs(truth, truth) == []
+    arms = dict(truth)
+    for j in ("shoulder", "elbow", "wrist"):
+        arms[f"l_{j}"], arms[f"r_{j}"] = truth[f"r_{j}"], truth[f"l_{j}"]
+    assert evaluate.swapped_limbs(arms, truth) == ["arm"]
+
+
+def test_hypotheses_face_across_the_chest():
+    """A hull whose chest is wide along X gets facings along +Z and -Z (and both sides tried)."""
+    occ = np.zeros((40, 90, 20), bool)
+    occ[5:35, :, 4:16] = True  # 30 voxels wide in x, 12 deep in z
+    y0, H, c, axis, ratio = posesearch.hull_frame(occ, (0.0, 0.0, 0.0), 0.02)
+    assert abs(abs(axis[0]) - 1) < 1e-6 and ratio > 2 and abs(H - 1.8) < 1e-9 and y0 == 0
+    names = [h.name for h in posesearch.hypotheses(occ, (0.0, 0.0, 0.0), 0.02)]
+    yaws = sorted({int(n.split(",")[0].split()[1]) for n in names})
+    assert yaws == [0, 180], names
