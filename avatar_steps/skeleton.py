@@ -427,4 +427,3 @@ def joint_errors(joints: dict, truth: dict, names=EVAL_JOINTS) -> dict:
         for k in names
         if k in joints and k in truth
     }
-

@@ -81,7 +81,9 @@ def add_parser(sub) -> None:
     p.set_defaults(func=cmd_slices)
 
     p = sub.add_parser("skeleton", help="skeleton.json: the 18-limb HAnim skeleton fitted to the hull")
-    p.add_argument("run", help="a run folder with hull.npz and slices.json (and cameras.json, masks/ for the pose search)")
+    p.add_argument(
+        "run", help="a run folder with hull.npz and slices.json (and cameras.json, masks/ for the pose search)"
+    )
     p.set_defaults(func=cmd_skeleton)
 
     p = sub.add_parser("figures", help="pose figures (the paper's figures 14 and 6) as PNG")
