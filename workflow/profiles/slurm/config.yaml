@@ -13,3 +13,24 @@ default-resources:
   mem_mb: 2000
   runtime: 30
   slurm_partition: ""
+# One SLURM job per run for its stages after the silhouettes: each is seconds of work behind a
+# process start and a queue wait, so a run's 15 jobs go as one allocation (run one after
+# another inside it; every rule's outputs, logs and benchmarks are kept as before). The
+# dataset-wide jobs (render, segment, calibrate, check) and the aggregate stay their own.
+groups:
+  - visual_hull=run
+  - slice_moments=run
+  - fit_skeleton=run
+  - pose_figures=run
+  - align_reference=run
+  - render_reference=run
+  - reference_figure=run
+  - divide_parts=run
+  - displace=run
+  - fit_body=run
+  - avatar_figures=run
+  - color=run
+  - export=run
+  - animate=run
+  - viewer=run
+  - evaluate=run
