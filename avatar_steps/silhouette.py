@@ -52,6 +52,7 @@ class SegmentParams:
 
 
 FAINT_AWAY_PX = 20  # background pixels this far from the subject measure the plate's own mismatch
+FLOOR_BAND = 0.15  # the lowest share of the subject's height in a view, where shadows fall on the floor
 
 
 def match_exposure(image: np.ndarray, plate: np.ndarray) -> np.ndarray:
@@ -118,8 +119,13 @@ def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = Segmen
     strong = d > params.threshold
     fg = strong.astype(np.uint8)
     if params.faint_threshold > 0 and params.faint_sigma > 0 and strong.any():
-        # Darkening does not count: a shadow on the floor darkens the plate and nothing else.
-        faint = faint_difference(image, plate, strong, params.faint_sigma, 0.0)
+        # Darkening counts at the strong test's reduced weight (a light garment in shade is darker
+        # than a light plate), but not near the floor, where a shadow darkens the plate and
+        # nothing else: in the rows of the lowest FLOOR_BAND of the subject's height.
+        faint = faint_difference(image, plate, strong, params.faint_sigma, params.lightness_weight)
+        rows = np.flatnonzero(strong.any(axis=1))
+        floor = int(rows[-1] - FLOOR_BAND * (rows[-1] - rows[0]))
+        faint[floor:] = faint_difference(image[floor:], plate[floor:], strong[floor:], params.faint_sigma, 0.0)
         cand = _touching(strong, faint > params.faint_threshold)
 
         # The background's own faint level: away from the strong pixels and from the candidate
