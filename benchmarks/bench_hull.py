@@ -21,6 +21,11 @@ benchmarks/out/hull_scaling.png (time against resolution, views and image size, 
 the least-squares growth exponents in the legends).
 
     .venv/bin/python benchmarks/bench_hull.py [--sizes 64 128 256 512] [--views 4 8 16] [--quick]
+
+On a dataset folder of one's own (cold: fresh processes, imports and segmentation included; warm:
+the hull stage repeated in one process), writing benchmarks/out/hull_dataset.csv:
+
+    .venv/bin/python benchmarks/bench_hull.py --dataset DIR [--views K] [--resolution N]
 """
 
 from __future__ import annotations
@@ -516,10 +521,84 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+# ---------------------------------------------------------------- any dataset
+def dataset_stages(root: Path, views, resolution: int, backend: str = "octree"):
+    """Segmentation, calibration and the hull stage (box, carve, hole filling) of a dataset
+    folder, as ``reconstruct`` runs them; (cameras, masks, timings s)."""
+    from avatar_steps.dataset import Dataset, dataset_cameras, segment_params, segment_views, select_views, view_stubs
+    from avatar_steps.pipeline import Options, carve
+
+    ds = Dataset(root)
+    t = time.perf_counter()
+    masks = segment_views(ds, view_stubs(ds), segment_params(None), [])
+    t_seg = time.perf_counter() - t
+    t = time.perf_counter()
+    cams, _ = dataset_cameras(ds, masks)
+    t_cal = time.perf_counter() - t
+    idx = select_views(len(cams), views)
+    cams, masks = [cams[i] for i in idx], [masks[i] for i in idx]
+    t = time.perf_counter()
+    carve(cams, masks, Options(resolution=resolution, backend=backend))
+    return cams, masks, {"segment": t_seg, "calibrate": t_cal, "visual_hull": time.perf_counter() - t}
+
+
+def dataset_main(args) -> None:
+    """``--dataset DIR``: cold (fresh processes: imports, segmentation, calibration, the hull
+    stage) and warm (in this process) figures of the hull on a user's own dataset."""
+    import json
+    import subprocess
+    import sys
+
+    root, views, n = Path(args.dataset), (args.views or [None])[0], args.resolution
+    if args.once:
+        t = time.perf_counter()
+        _, _, timings = dataset_stages(root, views, n)
+        print(json.dumps({**timings, "in_process_s": time.perf_counter() - t}))
+        return
+    cmd = [sys.executable, __file__, "--dataset", str(root), "--resolution", str(n), "--once"]
+    cmd += ["--views", str(views)] if views else []
+    colds = []
+    for _ in range(args.cold_runs):
+        t = time.perf_counter()
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        colds.append(time.perf_counter() - t)
+        if p.returncode:
+            raise SystemExit(p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"status {p.returncode}")
+        last = json.loads(p.stdout.strip().splitlines()[-1])
+    cams, masks, _ = dataset_stages(root, views, n)
+    from avatar_steps.pipeline import Options, carve
+
+    print(
+        f"machine: {cpu_model()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}; {root.name}, "
+        f"{len(cams)} views of {cams[0].width}x{cams[0].height}, {n}^3"
+    )
+    print(
+        f"cold: a fresh process (imports, segmentation, calibration, the hull stage) {np.median(colds):.2f} s "
+        f"(median of {len(colds)}: {', '.join(f'{c:.2f}' for c in colds)}); in the last one: "
+        + ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in last.items())
+    )
+    rows = []
+    for backend in ("octree", "cpu"):
+        tm = measure(lambda b=backend: carve(cams, masks, Options(resolution=n, backend=b)), args.budget, 201, 3.0)
+        print(f"warm: the hull stage, {backend:6s} {tm.median_s * 1000:8.2f} ms (median of {tm.repeats})")
+        rows.append({"dataset": root.name, "what": f"visual_hull_{backend}", "median_s": tm.median_s})
+    tm = measure(lambda: dataset_stages(root, views, n), args.budget, 21, 3.0, memory=False)
+    print(f"warm: segmentation, calibration and hull {tm.median_s * 1000:8.1f} ms (median of {tm.repeats})")
+    rows += [
+        {"dataset": root.name, "what": "stages_warm", "median_s": tm.median_s},
+        {"dataset": root.name, "what": "cold_process", "median_s": float(np.median(colds))},
+    ]
+    write_csv(Path(args.out) / "hull_dataset.csv", rows)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", help="time the hull on this dataset folder instead (cold and warm figures)")
+    ap.add_argument("--resolution", type=int, default=128, help="with --dataset: voxels along the box's longest side")
+    ap.add_argument("--cold-runs", type=int, default=3, help="with --dataset: fresh processes timed")
+    ap.add_argument("--once", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 128, 256, 512])
-    ap.add_argument("--views", type=int, nargs="+", default=[4, 8, 16])
+    ap.add_argument("--views", type=int, nargs="+", default=None, help="view counts (default 4 8 16; --dataset: K)")
     ap.add_argument("--images", nargs="+", default=["256x512", "512x1024", "1024x2048"])
     ap.add_argument("--series-sizes", type=int, nargs="+", default=[128, 512])
     ap.add_argument("--budget", type=float, default=1.0, help="seconds of timed runs per figure (5..max repeats)")
@@ -534,6 +613,9 @@ def main():
     ap.add_argument("--quick", action="store_true", help="64 and 128 only, few repeats, no series, no stages")
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args()
+    if args.dataset:
+        return dataset_main(args)
+    args.views = args.views or [4, 8, 16]
     args.turns = None
     if args.quick:
         args.sizes, args.budget, args.max_repeats = [64, 128], 0.2, 5
