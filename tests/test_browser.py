@@ -114,3 +114,92 @@ def test_the_viewer_turns_the_avatar_without_console_errors(avatar):
     assert all(0.03 < d.mean() < 0.6 for d in drawn), [d.mean() for d in drawn]
     # Turning: the silhouettes three seconds apart differ.
     assert iou(drawn[0], drawn[1]) < 0.95, iou(drawn[0], drawn[1])
+
+
+HARNESS = """<!DOCTYPE html><html><head><title>harness</title><style>body{margin:0}</style></head><body>
+<iframe id="r" src="REPORT" style="border:0;width:WIDTHpx;height:HEIGHTpx"></iframe>
+<script>
+const r = document.getElementById("r");
+const errors = [];
+let shown = false;
+// Once the report's app is up (a global binding of its scripts), show the first turntable as a
+// click on it in the Avatar category does, and listen to the report's errors.
+const poll = setInterval(() => {
+  const w = r.contentWindow;
+  let app, results;
+  try { app = w.eval("typeof app === 'undefined' ? null : app"); results = w.eval("results"); } catch (e) { return; }
+  if (!app || !app.setView || shown) return;
+  shown = true;
+  clearInterval(poll);
+  w.addEventListener("error", (e) => errors.push(String(e.message)));
+  const ce = w.console.error;
+  w.console.error = (...a) => { errors.push(a.join(" ")); ce(...a); };
+  const path = Object.keys(results).find((k) => k.endsWith("turntable.png"));
+  const viewers = Object.keys(results).filter((k) => k.endsWith("viewer.html")).length;
+  if (!viewers) errors.push("no viewer.html in the report");
+  app.setView({ content: "img", contentPath: results[path].data_uri, resultPath: path });
+  setTimeout(() => { document.title = errors.length ? "errors: " + errors.join("; ") : "shown: " + path; }, 1000);
+}, 100);
+</script></body></html>"""
+
+
+def report_shots(report, out, size=(1000, 800)):
+    """The report with its first turntable shown, screenshot twice, a second of virtual time apart."""
+    import cv2
+
+    page = out / "harness.html"
+    html = HARNESS.replace("REPORT", report.as_uri()).replace("WIDTH", str(size[0])).replace("HEIGHT", str(size[1]))
+    page.write_text(html)
+    flags = ("--allow-file-access-from-files", f"--window-size={size[0]},{size[1]}")
+    dom = chromium(page.as_uri(), *flags, "--enable-logging=stderr", "--v=0", "--dump-dom", budget_ms=20000)
+    shots = []
+    for ms in (20000, 21000):
+        p = out / f"report_{ms}.png"
+        chromium(page.as_uri(), *flags, f"--screenshot={p}", budget_ms=ms)
+        shots.append(cv2.imread(str(p)).astype(int))
+    return dom, shots
+
+
+def check_report(dom, shots):
+    assert "<title>shown: " in dom.stdout, dom.stdout[:500]
+    assert "Uncaught" not in dom.stderr, [ln for ln in dom.stderr.splitlines() if "Uncaught" in ln][:3]
+    # The turntable on the page: its background colour, the avatar on it, and the avatar turning.
+    bg = np.array([0x2A, 0x24, 0x20])
+    pane = [np.abs(s - bg).max(axis=2) <= 3 for s in shots]
+    assert all(p.mean() > 0.05 for p in pane), [p.mean() for p in pane]
+    rows, cols = np.nonzero(pane[0])
+    box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
+    drawn = [np.abs(s[box] - bg).max(axis=2) > 30 for s in shots]
+    assert all(0.02 < d.mean() < 0.7 for d in drawn), [d.mean() for d in drawn]
+    assert iou(drawn[0], drawn[1]) < 0.95, iou(drawn[0], drawn[1])
+
+
+def test_a_snakemake_report_shows_the_turning_avatar(avatar, tmp_path):
+    """The report's path on a one-rule workflow (the report rule's two scripts): Snakemake's
+    report opened in Chromium holds the viewer and shows the turntable, turning, with no error."""
+    out, _ = avatar
+    wf = tmp_path / "wf"
+    wf.mkdir()
+    shutil.copy(out / "avatar.glb", wf / "avatar.glb")
+    (wf / "caption.rst").write_text("The avatar.\n")
+    scripts = REPO / "workflow" / "scripts"
+    (wf / "Snakefile").write_text(
+        'rule viewer:\n    input: "avatar.glb"\n'
+        '    output: html=report("viewer.html", caption="caption.rst", category="Avatar"),\n'
+        '            turntable=report("turntable.png", caption="caption.rst", category="Avatar")\n'
+        f'    shell: "{sys.executable} {scripts}/viewer_html.py {{input}} {{output.html}} && "\n'
+        f'           "{sys.executable} {scripts}/turntable_png.py {{input}} {{output.turntable}}"\n'
+    )
+    smk = [str(REPO / ".venv" / "bin" / "snakemake"), "--cores", "1", "-d", str(wf), "-s", str(wf / "Snakefile")]
+    for extra in ([], ["--report", str(wf / "report.html")]):
+        r = subprocess.run(smk + extra, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+    check_report(*report_shots(wf / "report.html", tmp_path))
+
+
+REPORT = REPO / "results" / "report.html"
+
+
+@pytest.mark.skipif(not REPORT.is_file(), reason="results/report.html is made by make reproduce")
+def test_the_reproduced_report_shows_the_turning_avatar(tmp_path):
+    check_report(*report_shots(REPORT, tmp_path))

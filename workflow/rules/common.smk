@@ -82,7 +82,7 @@ def figure_inputs(wildcards):
         return {}
     pats = {"figures": rules.pose_figures.output.centroids, "reference_figure": rules.reference_figure.output.figure,
             "avatar_figures": rules.avatar_figures.output.avatar, "animated": rules.animate.output.figure,
-            "viewer": rules.viewer.output.html}
+            "viewer": rules.viewer.output.html, "turntable": rules.viewer.output.turntable}
     return {k: expand(p, dataset=wildcards.dataset, views=wildcards.views, resolution=wildcards.resolution)
             for k, p in pats.items()}
 

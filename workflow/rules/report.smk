@@ -23,13 +23,16 @@ rule aggregate:
         "{PY} aggregate {RESULTS} {input.metrics} 2> {log}"
 
 
-# Every run's avatar in 3D in the report: one self-contained page (three.js and the glb inside).
+# Every run's avatar in 3D in the report: one self-contained page (three.js and the glb inside),
+# and the textured avatar turning (an animated PNG, which the report shows inline).
 rule viewer:
     input:
         glb=rules.export.output.glb,
     output:
         html=report(run_file(rf.FIGURES, "viewer.html"), caption="../report/viewer.rst",
                     category="Avatar", subcategory="{dataset}", labels={"figure": "3D viewer", "views": "{views}", "resolution": "{resolution}"}),
+        turntable=report(run_file(rf.FIGURES, "turntable.png"), caption="../report/turntable.rst",
+                         category="Avatar", subcategory="{dataset}", labels={"figure": "turntable", "views": "{views}", "resolution": "{resolution}"}),
     log:
         f"{RESULTS}/logs/viewer/{{dataset}}_v{{views}}_r{{resolution}}.log",
     threads: 1
@@ -37,4 +40,5 @@ rule viewer:
         mem_mb=500,
         runtime=5,
     shell:
-        "{sys.executable} {workflow.basedir}/workflow/scripts/viewer_html.py {input.glb} {output.html} 2> {log}"
+        "{sys.executable} {workflow.basedir}/workflow/scripts/viewer_html.py {input.glb} {output.html} 2> {log} && "
+        "{sys.executable} {workflow.basedir}/workflow/scripts/turntable_png.py {input.glb} {output.turntable} 2>> {log}"
