@@ -2,7 +2,9 @@
 
 Every scalar of each run's metrics.json becomes a column (``timings_s`` flattened as
 ``time_<stage>_s``); datasets named ``<population>_<NN>`` are grouped as the subjects of one
-population, whose mean and spread the plots show as a line and a band.
+population, whose median and 10th-90th percentile band the plots show, and whose spread per
+setting (the share that got an avatar, medians and 90th percentiles, every refusal with its
+reason) :func:`population_spread` tabulates.
 """
 
 from __future__ import annotations
@@ -25,14 +27,26 @@ PLOTTED = [
     ("paper_surface_mean_m", "paper's method (mm)", 1000.0),
     ("mpjpe_m", "joint error MPJPE (cm)", 100.0),
     ("hull_iou", "hull IoU", 1.0),
+    ("avatar", "share with an avatar", 1.0),
     ("time_total_s", "time of all stages (s)", 1.0),
+]
+# The spreads of a population per setting: (column, heading, scale to the unit shown).
+SPREAD = [
+    ("mpjpe_m", "MPJPE skeleton (cm)", 100.0),
+    ("fit_mpjpe_m", "MPJPE fit (cm)", 100.0),
+    ("fit_surface_mean_m", "surface fit (mm)", 1000.0),
+    ("paper_surface_mean_m", "surface paper (mm)", 1000.0),
+    ("hull_surface_mean_m", "surface hull (mm)", 1000.0),
 ]
 
 
 def row_of(dataset: str, views: int, resolution: int, metrics: dict) -> dict:
     """One table row: the run's keys, then every scalar metric, then the stage times."""
     row = {"dataset": dataset, "population": population_of(dataset), "views": views, "resolution": resolution}
+    row["avatar"] = 0.0 if "failed" in metrics else 1.0
     for k, v in metrics.items():
+        if isinstance(v, list) and all(isinstance(x, str) for x in v):
+            v = "+".join(v)  # a list of names (swapped_limbs): one cell
         if isinstance(v, bool) or not isinstance(v, (int, float, str)):
             continue
         row[k] = v
@@ -88,8 +102,44 @@ def write_table(rows: list, csv_path, md_path) -> None:
     lines = ["| " + " | ".join(main) + " |", "|" + "---|" * len(main)]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r.get(c, "")) for c in main) + " |")
+    spread = population_spread(rows)
+    if spread:
+        lines += ["", *spread]
     with atomic_path(md_path) as tmp:
         Path(tmp).write_text("\n".join(lines) + "\n")
+
+
+def population_spread(rows: list) -> list:
+    """Markdown lines: per population of several subjects and per setting (views, resolution),
+    the subjects run, the share that got an avatar, the median and 90th percentile of
+    :data:`SPREAD`, the skeletons with a limb's sides swapped, then every refusal with its reason."""
+    pops = sorted({r["population"] for r in rows if r["population"] != r["dataset"]})
+    out = []
+    for pop in pops:
+        sel = [r for r in rows if r["population"] == pop]
+        if len({r["dataset"] for r in sel}) < 2:
+            continue
+        head = ["views", "resolution", "subjects", "avatar"] + [f"{h} median / p90" for _, h, _ in SPREAD]
+        out += [
+            f"## Population {pop}",
+            "",
+            "| " + " | ".join(head + ["swapped sides"]) + " |",
+            "|" + "---|" * (len(head) + 1),
+        ]
+        refused = []
+        for v, n in sorted({(r["views"], r["resolution"]) for r in sel}):
+            runs = [r for r in sel if (r["views"], r["resolution"]) == (v, n)]
+            ok = [r for r in runs if not r.get("failed")]
+            cells = [str(v), str(n), str(len(runs)), f"{len(ok)}/{len(runs)} ({100.0 * len(ok) / len(runs):.0f} %)"]
+            for key, _, scale in SPREAD:
+                x = np.array([float(r[key]) * scale for r in ok if r.get(key) not in (None, "")])
+                cells.append(f"{np.median(x):.3g} / {np.percentile(x, 90):.3g}" if len(x) else "-")
+            swapped = [f"{r['dataset']} ({r['swapped_limbs']})" for r in ok if r.get("swapped_limbs")]
+            cells.append(", ".join(swapped) or "none")
+            out.append("| " + " | ".join(cells) + " |")
+            refused += [f"- {r['dataset']}, {v} views, {n}^3: {r['failed']}" for r in runs if r.get("failed")]
+        out += ["", "Refused:" if refused else "Refused: none.", *refused, ""]
+    return out
 
 
 def _fmt(v) -> str:
@@ -135,7 +185,8 @@ def _num(v, scale=1.0) -> str:
 
 
 def plots(rows: list, out_dir) -> list:
-    """Metrics against resolution and against view count, per population (mean line, min-max band)."""
+    """Metrics against resolution and against view count, per population (median line, 10th-90th
+    percentile band); ``avatar`` is the share of subjects that got one."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -154,10 +205,10 @@ def plots(rows: list, out_dir) -> list:
                     if len(pts) < 2:
                         continue
                     vals = [[float(r[key]) * scale for r in sel if r[other] == o and r[axis] == p] for p in pts]
-                    mean = np.array([np.mean(v) for v in vals])
-                    lo = np.array([np.min(v) for v in vals])
-                    hi = np.array([np.max(v) for v in vals])
-                    (line,) = ax.plot(pts, mean, marker="o", label=f"{pop}, {other} {o}")
+                    mid = np.array([np.median(v) for v in vals])
+                    lo = np.array([np.percentile(v, 10) for v in vals])
+                    hi = np.array([np.percentile(v, 90) for v in vals])
+                    (line,) = ax.plot(pts, mid, marker="o", label=f"{pop}, {other} {o}")
                     if any(len(v) > 1 for v in vals):
                         ax.fill_between(pts, lo, hi, alpha=0.2, color=line.get_color())
             ax.set_xlabel(label)

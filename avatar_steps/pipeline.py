@@ -169,10 +169,15 @@ def pose_stage(occ, grid, cams=None, masks=None) -> Pose:
         pose.skeleton = e
     pose.timings["fit_skeleton"] = time.perf_counter() - t
     sk = pose.skeleton
-    if isinstance(sk, skeleton.SkeletonError) and sk.part not in NOT_SEARCHED and cams is not None:
-        t = time.perf_counter()
-        pose.skeleton = searched_skeleton(sk, cams, masks, pose.occupancy, grid)
-        pose.timings["pose_search"] = time.perf_counter() - t
+    if cams is None:
+        return pose
+    t = time.perf_counter()
+    if isinstance(sk, skeleton.SkeletonError):
+        if sk.part not in NOT_SEARCHED:
+            pose.skeleton = posesearch.searched_skeleton(sk, cams, masks, pose.occupancy, grid)
+    else:
+        pose.skeleton = posesearch.checked_skeleton(sk, cams, masks, pose.occupancy, grid)
+    pose.timings["pose_search"] = time.perf_counter() - t
     return pose
 
 
@@ -180,23 +185,6 @@ def pose_stage(occ, grid, cams=None, masks=None) -> Pose:
 # too small, lying.
 NOT_SEARCHED = ("views", "hull", "body")
 MIN_POSE_VIEWS = 3
-MIN_SEARCH_IOU = 0.7  # mean silhouette IoU below which the searched body does not explain the views
-
-
-def searched_skeleton(refusal, cams, masks, occ, grid):
-    """The pose search's skeleton, or ``refusal`` (its message extended) when the best posed body
-    does not explain the silhouettes either."""
-    try:
-        ps = posesearch.search_pose(cams, masks, occ, grid.origin, grid.voxel_size)
-    except ValueError as e:
-        return skeleton.SkeletonError(refusal.part, f"{refusal.expected}; nor does the body model fit ({e})")
-    if ps.iou < MIN_SEARCH_IOU:
-        return skeleton.SkeletonError(
-            refusal.part,
-            f"{refusal.expected}; nor does the posed body model explain the silhouettes "
-            f"(mean IoU {ps.iou:.2f}, at least {MIN_SEARCH_IOU} expected)",
-        )
-    return posesearch.as_skeleton(ps)
 
 
 def skeleton_or_fail(sk, where):

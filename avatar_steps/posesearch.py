@@ -11,8 +11,11 @@ labelled model, never from the order in which blobs were found.
 The hypotheses (:func:`hypotheses`): the facing from the hull's horizontal principal axes at
 chest height (the shoulders' line runs left-right, so the body faces along one of the two
 perpendiculars; the other two directions are tried as well when the chest's cross-section is
-nearly round), arms down or held out, scaled to the hull's height and stood on its floor at its
-centre. The geometric skeleton, where it was found, is one more hypothesis.
+nearly round), both arms down or held out, scaled to the hull's height and stood on its floor at
+its centre; the geometric skeleton, where it was found, is one more. Each gets a short fit on
+views at half size. From the leader, each arm alone is then put down, out and level
+(:func:`arm_alternatives`), since people hold their arms differently; the best of each facing
+is fitted on at full size, and the lowest robust cost wins.
 
 Frames: world metres, +Y up, the subject standing on the hull's lowest voxels.
 """
@@ -30,10 +33,12 @@ from avatar_steps import fit, mapping
 from avatar_steps.skeleton import LIMBS, Skeleton
 
 START_SHAPE = (0.5,) * 6  # the phenotype every hypothesis starts from
-ARM_ABDUCTION_DEG = (0.0, 35.0)  # upper arms down at the rest A-pose, or held out
+ARM_ABDUCTION_DEG = (0.0, 35.0)  # both upper arms at the rest A-pose, or held out: the first round
+ARM_ALTERNATIVES_DEG = (0.0, 35.0, 70.0)  # then each arm on its own: at rest, held out, level
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
-FINAL_ITERATIONS = 8  # for the winner, from where its short fit ended
-ROUND_CHEST = 1.3  # chest cross-sections with axes closer than this ratio: every facing is tried
+FINAL_ITERATIONS = 8  # for the finalists, from where their short fits ended
+FINALISTS = 2
+ROUND_CHEST = 1.15  # chest cross-sections with axes closer than this ratio: every facing is tried
 CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
 # The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
 # transforms and outlines cost a quarter); the winner is fitted on at full size.
@@ -50,6 +55,7 @@ class Hypothesis:
     cost: float = float("inf")  # robust cost after the short fit (pixels^2 / 2)
     rms_px: float = float("inf")
     result: object = None  # fit.FitResult
+    final_cost: float | None = None  # at full size, for the finalists
 
 
 @dataclass
@@ -148,6 +154,43 @@ def scaled_views(cameras, masks, scale: float = SEARCH_SCALE):
     return out_c, out_m
 
 
+def _arm_rows() -> dict:
+    """Rows of the model's body pose of each side's upper and lower arm: {"L": (upper, lower), ...}."""
+    m = body_mod.model()
+    names = list(m.joint_names)
+    rows = {j: r for r, j in enumerate(m.pose_joint_indices["body_pose"])}
+    return {s: (rows[names.index(f"upperarm01.{s}")], rows[names.index(f"lowerarm01.{s}")]) for s in "LR"}
+
+
+def _state(r) -> dict:
+    """A fit's result as a start."""
+    return {
+        "shape": r.shape,
+        "body_pose": r.body_pose,
+        "scale": r.similarity["scale"],
+        "rotation": r.similarity["rotation"],
+        "translation": r.similarity["translation"],
+    }
+
+
+def arm_alternatives(h: Hypothesis) -> list:
+    """Starts from ``h``'s fitted body with one arm put elsewhere: each side's upper arm at each
+    of :data:`ARM_ALTERNATIVES_DEG` (the rest as fitted), its forearm straight as at rest. The
+    search's first round turns both arms alike; a person often holds them differently."""
+    rows = _arm_rows()
+    out = []
+    for arms in ARM_ALTERNATIVES_DEG:
+        rot = {"upperarm01.L": (0.0, 0.0, -arms), "upperarm01.R": (0.0, 0.0, arms)} if arms else None
+        pose = body_mod.pose_body(START_SHAPE, rotations_deg=rot).params["body_pose"][0]
+        for side, (up, low) in rows.items():
+            st = _state(h.result)
+            bp = np.array(st["body_pose"], float)
+            bp[up], bp[low] = pose[up], pose[low]
+            st["body_pose"] = bp
+            out.append(Hypothesis(f"{h.name.split(',')[0]}, {side} arm {arms:.0f}", st))
+    return out
+
+
 def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
     s = h.start
     res = fit.fit_body(
@@ -173,8 +216,9 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     occupancy, origin, voxel_size : the main body's visual hull (X, Y, Z) bool and its grid.
     start : the geometric skeleton's aligned reference (``aligned.json``'s fields), or None.
 
-    Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit; the lowest robust cost
-    wins and is fitted on for :data:`FINAL_ITERATIONS`. Raises ValueError when no hypothesis
+    Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit on views at
+    :data:`SEARCH_SCALE`; the :data:`FINALISTS` of lowest robust cost are fitted on for
+    :data:`FINAL_ITERATIONS` at full size, and the lowest cost there wins. Raises ValueError when no hypothesis
     gives a finite body (cameras that do not look at the hull).
     """
     from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
@@ -187,21 +231,32 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
         if res is not None:
             h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
-    best = min(tried, key=lambda h: h.cost)
-    if best.result is None:
+    ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
+    if not ranked:
         raise ValueError("no posed body model gives a finite projection in every view")
-    r = best.result
-    cont = Hypothesis(
-        best.name,
-        {
-            "shape": r.shape,
-            "body_pose": r.body_pose,
-            "scale": r.similarity["scale"],
-            "rotation": r.similarity["rotation"],
-            "translation": r.similarity["translation"],
-        },
-    )
-    final = _fit(cont, cameras, masks, mapping.silhouette_fields(masks), FINAL_ITERATIONS) or r
+    # One arm at a time, from the leader's body: kept where it lowers the cost.
+    for h in arm_alternatives(ranked[0]):
+        res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
+        if res is not None:
+            h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
+        tried.append(h)
+    ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
+    # The best of each facing (and the skeleton's start) go on at full size, the FINALISTS of
+    # lowest cost among them; the lowest cost there wins (a short fit can rank a body facing
+    # backwards first while neither has settled yet).
+    fields = mapping.silhouette_fields(masks)
+    finals, best_of = [], {}
+    for h in ranked:
+        best_of.setdefault(h.name.split(",")[0], h)
+    for h in sorted(best_of.values(), key=lambda h: h.cost)[:FINALISTS]:
+        f = _fit(Hypothesis(h.name, _state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
+        if f is not None:
+            finals.append((float(f.cost[-1]), h.name, f))
+    if not finals:
+        raise ValueError("no posed body model gives a finite projection in every view")
+    _, winner, final = min(finals, key=lambda c: c[0])
+    for h in tried:
+        h.final_cost = next((c for c, n, _ in finals if n == h.name), None)
     sil = reference.silhouettes(final.vertices, body_mod.rig().faces, cameras)
     iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
     J = final.joints
@@ -215,11 +270,65 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         fwd,
         float(J["head_top"][1] - y0),
         final,
-        best.name,
-        [{"name": h.name, "cost": h.cost, "rms_px": h.rms_px} for h in tried],
+        winner,
+        [{"name": h.name, "cost": h.cost, "rms_px": h.rms_px, "final_cost": h.final_cost} for h in tried],
         iou,
         time.perf_counter() - t,
     )
+
+
+VERIFY_IOU = 0.7  # the aligned reference's mean silhouette IoU under which the search re-examines a skeleton
+MIN_SEARCH_IOU = 0.7  # mean silhouette IoU below which the searched body does not explain the views
+
+
+def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
+    """The geometric skeleton checked against the silhouettes: the reference aligned to it, and
+    its mean silhouette IoU (``sk.agreement``). Under :data:`VERIFY_IOU` (a limb misread, left
+    and right swapped, the body facing backwards) the pose search runs with the aligned skeleton
+    as one of its hypotheses; the lowest robust cost wins."""
+    from avatar_steps import reference, skeleton
+
+    ref = reference.make_reference()
+    al = reference.align(ref, skeleton.skeleton_to_json(sk)["joints"], sk.height)
+    sil = reference.silhouettes(al.vertices, al.faces, cams)
+    sk.agreement = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
+    if sk.agreement >= VERIFY_IOU:
+        return sk
+    start = {
+        "shape": ref.shape,
+        "body_pose": al.params["body_pose"][0],
+        "scale": al.scale,
+        "rotation": al.rotation,
+        "translation": al.translation,
+    }
+    try:
+        ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size, start=start)
+    except ValueError:
+        return sk
+    if ps.winner == "skeleton":
+        sk.search = ps.summary()
+        return sk
+    out = as_skeleton(ps)
+    out.agreement = sk.agreement
+    return out
+
+
+def searched_skeleton(refusal, cams, masks, occ, grid):
+    """The pose search's skeleton where the geometric one was refused, or the refusal (its
+    message extended) when the best posed body does not explain the silhouettes either."""
+    from avatar_steps.errors import SkeletonError
+
+    try:
+        ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size)
+    except ValueError as e:
+        return SkeletonError(refusal.part, f"{refusal.expected}; nor does the body model fit ({e})")
+    if ps.iou < MIN_SEARCH_IOU:
+        return SkeletonError(
+            refusal.part,
+            f"{refusal.expected}; nor does the posed body model explain the silhouettes "
+            f"(mean IoU {ps.iou:.2f}, at least {MIN_SEARCH_IOU} expected)",
+        )
+    return as_skeleton(ps)
 
 
 def as_skeleton(ps: PoseSearch) -> Skeleton:

@@ -113,6 +113,7 @@ class Skeleton:
     height: float
     source: str = "skeleton"  # "skeleton" (read from the slices) or "search" (the body model's pose search)
     search: dict | None = None  # the pose search's ranking of its hypotheses, where it ran
+    agreement: float | None = None  # mean silhouette IoU of the reference aligned to the geometric skeleton
 
 
 @dataclass
@@ -416,6 +417,7 @@ def skeleton_to_json(sk: Skeleton) -> dict:
         "forward": sk.forward.tolist(),
         "height_m": float(sk.height),
         "source": sk.source,
+        **({"silhouette_agreement": sk.agreement} if sk.agreement is not None else {}),
         **({"search": sk.search} if sk.search is not None else {}),
     }
 

@@ -38,7 +38,7 @@ def test_a_dress_gets_its_pose_from_the_search(dress):
     assert _mpjpe(sk.joints, ds.body.joints) <= 0.04
     assert evaluate.swapped_limbs(sk.joints, ds.body.joints) == []
     ranked = sk.search["hypotheses"]
-    assert len(ranked) >= 4 and sk.search["silhouette_iou"] >= pipeline.MIN_SEARCH_IOU
+    assert len(ranked) >= 4 and sk.search["silhouette_iou"] >= posesearch.MIN_SEARCH_IOU
     data = skeleton.skeleton_to_json(sk)
     assert data["source"] == "search" and data["search"]["winner"] == sk.search["winner"]
 
@@ -54,9 +54,14 @@ def test_the_search_tells_left_from_right(wolf_views, wolf):
     ps = posesearch.search_pose(cams, masks, occ, h.grid.origin, h.grid.voxel_size)
     assert _mpjpe(ps.joints, truth) <= 0.03
     assert evaluate.swapped_limbs(ps.joints, truth) == []
-    # The facing's mirror image fitted worse: the ranking is not a tie.
-    costs = sorted(x["cost"] for x in ps.hypotheses)
-    assert costs[1] > 1.3 * costs[0]
+    # The body facing the other way fitted worse: the ranking of the facings is not a tie.
+    facing = ps.winner.split(",")[0]
+    best = {}
+    for x in ps.hypotheses:
+        f = x["name"].split(",")[0]
+        best[f] = min(best.get(f, np.inf), x["cost"])
+    others = [c for f, c in best.items() if f != facing]
+    assert others and min(others) > 1.3 * best[facing], ps.hypotheses
 
 
 def test_swapped_limbs_are_named():

@@ -79,6 +79,8 @@ def pose_metrics(ds: Dataset, sk: dict) -> dict:
     if p.is_file():  # a skeleton whose left and right are swapped is worse than a refusal
         out["swapped_limbs"] = evaluate.swapped_limbs(sk["joints"], io.read_json(p)["joints"])
     out["pose_source"] = sk.get("source", "skeleton")
+    if "silhouette_agreement" in sk:
+        out["pose_agreement_iou"] = sk["silhouette_agreement"]
     if "search" in sk:
         out["pose_search_iou"] = sk["search"]["silhouette_iou"]
     return out
