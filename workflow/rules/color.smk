@@ -1,5 +1,6 @@
-# Stage 8: colour from the input images, the skinned glTF export, the animation check, and the
-# held-out views of synthetic sets (rendered from the spec, never seen by the reconstruction).
+# Stage 8: colour (per vertex and a texture map) from the input images, the skinned glTF and
+# OBJ export, the animation check, and the held-out views of synthetic sets (rendered from the
+# spec, never seen by the reconstruction).
 
 
 rule color:
@@ -11,6 +12,8 @@ rule color:
     output:
         avatar=run_file(rf.AVATAR),
         info=run_file(rf.COLOR_INFO),
+        texture=run_file(rf.TEXTURE),
+        atlas=run_file(rf.ATLAS),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
@@ -29,10 +32,14 @@ rule color:
 rule export:
     input:
         avatar=rules.color.output.avatar,
+        texture=rules.color.output.texture,
+        atlas=rules.color.output.atlas,
         aligned=rules.align_reference.output.info,
         choice=rules.fit_body.output.choice,
     output:
         glb=run_file(rf.GLB),
+        obj=run_file(rf.OBJ),
+        mtl=run_file(rf.MTL),
     params:
         guard=guard_prefix,
         run=run_dir(),  # a string with wildcards: Snakemake fills it in (no function call per job)
