@@ -75,3 +75,29 @@ def test_bad_split_is_refused(data):
     bad = {"population": {**data["population"], "split": "halves"}}
     with pytest.raises(InputError, match="split"):
         population.population_member(bad, 0, SPEC)
+
+
+def test_population_spread_table(tmp_path):
+    """summary.md gets, per population and setting, the share that got an avatar, medians and 90th
+    percentiles, the skeletons with swapped sides and every refusal with its reason."""
+    from avatar_steps import aggregate
+
+    rows = []
+    for k in range(10):
+        m = {"mpjpe_m": 0.01 * (k + 1), "fit_mpjpe_m": 0.005, "fit_surface_mean_m": 0.002, "swapped_limbs": []}
+        if k == 3:
+            m = {"failed": "skeleton.legs: two legs", "failed_stage": "fit_skeleton"}
+        if k == 5:
+            m["swapped_limbs"] = ["arm"]
+        rows.append(aggregate.row_of(f"pop_{k:02d}", 8, 128, m))
+    rows.append(aggregate.row_of("wolf", 8, 128, {"mpjpe_m": 0.02}))
+    aggregate.write_table(rows, tmp_path / "s.csv", tmp_path / "s.md")
+    text = (tmp_path / "s.md").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("| 8 | 128 | 10 |"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[3] == "9/10 (90 %)"
+    ok = [0.01 * (k + 1) * 100 for k in range(10) if k != 3]
+    assert cells[4] == f"{np.median(ok):.3g} / {np.percentile(ok, 90):.3g}"
+    assert cells[-1] == "pop_05 (arm)"
+    assert "- pop_03, 8 views, 128^3: skeleton.legs: two legs" in text
+    assert "## Population pop" in text and "Population wolf" not in text
