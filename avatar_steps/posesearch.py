@@ -180,7 +180,7 @@ def arm_alternatives(h: Hypothesis) -> list:
     rows = _arm_rows()
     out = []
     for arms in ARM_ALTERNATIVES_DEG:
-        rot = {"upperarm01.L": (0.0, 0.0, -arms), "upperarm01.R": (0.0, 0.0, arms)} if arms else None
+        rot = {"upperarm01.L": (0.0, 0.0, arms), "upperarm01.R": (0.0, 0.0, -arms)} if arms else None
         pose = body_mod.pose_body(START_SHAPE, rotations_deg=rot).params["body_pose"][0]
         for side, (up, low) in rows.items():
             st = _state(h.result)
