@@ -13,7 +13,7 @@ chest height (the shoulders' line runs left-right, so the body faces along one o
 perpendiculars; the other two directions are tried as well when the chest's cross-section is
 nearly round), both arms down or held out, scaled to the hull's height and stood on its floor at
 its centre; the geometric skeleton, where it was found, is one more. Each gets a short fit on
-views at half size. From the leader, each arm alone is then put down, out and level
+views at half size. From the leader, each arm alone is then put down and level
 (:func:`arm_alternatives`), since people hold their arms differently; the best of each facing
 is fitted on at full size, and the lowest robust cost wins.
 
@@ -34,9 +34,9 @@ from avatar_steps.skeleton import LIMBS, Skeleton
 
 START_SHAPE = (0.5,) * 6  # the phenotype every hypothesis starts from
 ARM_ABDUCTION_DEG = (0.0, 35.0)  # both upper arms at the rest A-pose, or held out: the first round
-ARM_ALTERNATIVES_DEG = (0.0, 35.0, 70.0)  # then each arm on its own: at rest, held out, level
+ARM_ALTERNATIVES_DEG = (0.0, 70.0)  # then each arm on its own: at rest, or level
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
-FINAL_ITERATIONS = 8  # for the finalists, from where their short fits ended
+FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
 FINALISTS = 2
 ROUND_CHEST = 1.15  # chest cross-sections with axes closer than this ratio: every facing is tried
 CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
