@@ -160,10 +160,16 @@ def report_shots(report, out, size=(1000, 800)):
     return dom, shots
 
 
-def check_report(dom, shots):
+def check_report(report, dom, shots):
+    import base64
+    import io
+    import re
+
+    from PIL import Image
+
     assert "<title>shown: " in dom.stdout, dom.stdout[:500]
     assert "Uncaught" not in dom.stderr, [ln for ln in dom.stderr.splitlines() if "Uncaught" in ln][:3]
-    # The turntable on the page: its background colour, the avatar on it, and the avatar turning.
+    # The turntable on the page: its background colour and the avatar on it.
     bg = np.array([0x2A, 0x24, 0x20])
     pane = [np.abs(s - bg).max(axis=2) <= 3 for s in shots]
     assert all(p.mean() > 0.05 for p in pane), [p.mean() for p in pane]
@@ -171,7 +177,19 @@ def check_report(dom, shots):
     box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
     drawn = [np.abs(s[box] - bg).max(axis=2) > 30 for s in shots]
     assert all(0.02 < d.mean() < 0.7 for d in drawn), [d.mean() for d in drawn]
-    assert iou(drawn[0], drawn[1]) < 0.95, iou(drawn[0], drawn[1])
+    # What it shows turns: the report's animated PNG, whose frames a quarter turn apart differ.
+    # (Headless Chromium's virtual time does not always advance an image's animation between
+    # two screenshots, so the frames are read from the report itself.)
+    uri = re.search(r"turntable\.png;base64,([A-Za-z0-9+/=]+)", report.read_text()).group(1)
+    im = Image.open(io.BytesIO(base64.b64decode(uri)))
+    assert im.n_frames >= 12
+    sil = []
+    for k in (0, im.n_frames // 4):
+        im.seek(k)
+        sil.append(np.abs(np.asarray(im.convert("RGB"), int) - bg[::-1]).max(axis=2) > 30)
+    assert iou(sil[0], sil[1]) < 0.9, iou(sil[0], sil[1])
+    # The page shows one of those frames, at the image's size.
+    assert drawn[0].shape == sil[0].shape, (drawn[0].shape, sil[0].shape)
 
 
 def test_a_snakemake_report_shows_the_turning_avatar(avatar, tmp_path):
@@ -194,7 +212,7 @@ def test_a_snakemake_report_shows_the_turning_avatar(avatar, tmp_path):
     for extra in ([], ["--report", str(wf / "report.html")]):
         r = subprocess.run(smk + extra, capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr[-2000:]
-    check_report(*report_shots(wf / "report.html", tmp_path))
+    check_report(wf / "report.html", *report_shots(wf / "report.html", tmp_path))
 
 
 REPORT = REPO / "results" / "report.html"
@@ -202,4 +220,4 @@ REPORT = REPO / "results" / "report.html"
 
 @pytest.mark.skipif(not REPORT.is_file(), reason="results/report.html is made by make reproduce")
 def test_the_reproduced_report_shows_the_turning_avatar(tmp_path):
-    check_report(*report_shots(REPORT, tmp_path))
+    check_report(REPORT, *report_shots(REPORT, tmp_path))
