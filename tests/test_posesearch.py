@@ -95,3 +95,15 @@ def test_hypotheses_face_across_the_chest():
     names = [h.name for h in posesearch.hypotheses(occ, (0.0, 0.0, 0.0), 0.02)]
     yaws = sorted({int(n.split(",")[0].split()[1]) for n in names})
     assert yaws == [0, 180], names
+
+
+@pytest.mark.parametrize("name", ["arms_crossed", "hands_on_hips"])
+def test_arms_against_the_torso_get_a_pose(name):
+    """Forearms folded across the torso or hands on the hips join the arms to the torso in the
+    hull: the geometric skeleton cannot read them; the search (or the check) gives the pose."""
+    ds, cams, masks = _render(name)
+    h = hull.visual_hull(cams, masks, 128)
+    sk = pipeline.pose_stage(h.occupancy, h.grid, cams, masks).skeleton
+    assert isinstance(sk, skeleton.Skeleton), sk
+    assert _mpjpe(sk.joints, ds.body.joints) <= 0.04
+    assert evaluate.swapped_limbs(sk.joints, ds.body.joints) == []
