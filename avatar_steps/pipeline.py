@@ -374,7 +374,10 @@ def run_pipeline(ds: Dataset, options: Options = Options(), avatar: bool = True)
         return rec
     t = time.perf_counter()
     skj = skeleton.skeleton_to_json(pose.skeleton)
-    ref, al = align_stage(skj["joints"], skj.get("height_m"), o.shape, o.faces)
+    if pose.skeleton.aligned is not None and o.shape is None and o.faces is None:
+        ref, al = pose.skeleton.aligned  # the pose check aligned the same reference to the same joints
+    else:
+        ref, al = align_stage(skj["joints"], skj.get("height_m"), o.shape, o.faces)
     rec.aligned, rec.reference = al, (ref if ref.map_faces is not None else None)
     rec.aligned_info = aligned_info(ref, al)
     timings["align_reference"] = time.perf_counter() - t

@@ -290,9 +290,11 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
 
     ref = reference.make_reference()
     al = reference.align(ref, skeleton.skeleton_to_json(sk)["joints"], sk.height)
-    sil = reference.silhouettes(al.vertices, al.faces, cams)
-    sk.agreement = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
+    small_cams, small_masks = scaled_views(cams, masks)  # the agreement at half size: a quarter of the pixels
+    sil = reference.silhouettes(al.vertices, al.faces, small_cams)
+    sk.agreement = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, small_masks)]))
     if sk.agreement >= VERIFY_IOU:
+        sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
         return sk
     start = {
         "shape": ref.shape,

@@ -114,6 +114,7 @@ class Skeleton:
     source: str = "skeleton"  # "skeleton" (read from the slices) or "search" (the body model's pose search)
     search: dict | None = None  # the pose search's ranking of its hypotheses, where it ran
     agreement: float | None = None  # mean silhouette IoU of the reference aligned to the geometric skeleton
+    aligned: object = None  # (reference, aligned) the check made, for the pipeline to reuse; not written
 
 
 @dataclass
