@@ -38,6 +38,7 @@ ARM_ALTERNATIVES_DEG = (0.0, 70.0)  # then each arm on its own: at rest, or leve
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
 FINALISTS = 2
+SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
 ROUND_CHEST = 1.15  # chest cross-sections with axes closer than this ratio: every facing is tried
 CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
 # The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
@@ -281,37 +282,61 @@ VERIFY_IOU = 0.7  # the aligned reference's mean silhouette IoU under which the 
 MIN_SEARCH_IOU = 0.7  # mean silhouette IoU below which the searched body does not explain the views
 
 
-def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
-    """The geometric skeleton checked against the silhouettes: the reference aligned to it, and
-    its mean silhouette IoU (``sk.agreement``). Under :data:`VERIFY_IOU` (a limb misread, left
-    and right swapped, the body facing backwards) the pose search runs with the aligned skeleton
-    as one of its hypotheses; the lowest robust cost wins."""
-    from avatar_steps import reference, skeleton
-
-    ref = reference.make_reference()
-    al = reference.align(ref, skeleton.skeleton_to_json(sk)["joints"], sk.height)
-    small_cams, small_masks = scaled_views(cams, masks)  # the agreement at half size: a quarter of the pixels
-    sil = reference.silhouettes(al.vertices, al.faces, small_cams)
-    sk.agreement = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, small_masks)]))
-    if sk.agreement >= VERIFY_IOU:
-        sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
-        return sk
-    start = {
+def _start(ref, al) -> dict:
+    """The fit's start from an aligned reference (``aligned.json``'s fields)."""
+    return {
         "shape": ref.shape,
         "body_pose": al.params["body_pose"][0],
         "scale": al.scale,
         "rotation": al.rotation,
         "translation": al.translation,
     }
+
+
+def mirrored(joints: dict) -> dict:
+    """The joints with left and right exchanged (``l_knee`` named ``r_knee`` and so on): the same
+    points read as a body facing the other way."""
+    swap = {"l_": "r_", "r_": "l_"}
+    return {(swap[k[:2]] + k[2:] if k[:2] in swap else k): v for k, v in joints.items()}
+
+
+def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
+    """The geometric skeleton checked against the silhouettes.
+
+    The reference aligned to it gives its mean silhouette IoU (``sk.agreement``). Above
+    :data:`VERIFY_IOU`, its sides are confirmed: the body model posed by the skeleton and by its
+    mirror image (left and right exchanged, so facing the other way) get a short fit each, and
+    the lower robust cost must be the skeleton's (``sk.sides``). Under the IoU (a limb misread)
+    or where the mirror fits better, the pose search runs with the aligned skeleton as one of its
+    hypotheses; the lowest robust cost wins."""
+    from avatar_steps import reference, skeleton
+
+    ref = reference.make_reference()
+    joints = skeleton.skeleton_to_json(sk)["joints"]
+    al = reference.align(ref, joints, sk.height)
+    small_cams, small_masks = scaled_views(cams, masks)  # the agreement at half size: a quarter of the pixels
+    sil = reference.silhouettes(al.vertices, al.faces, small_cams)
+    sk.agreement = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, small_masks)]))
+    if sk.agreement >= VERIFY_IOU:
+        fields = mapping.silhouette_fields(small_masks)
+        fits = [
+            _fit(Hypothesis(n, _start(ref, a)), small_cams, small_masks, fields, SIDE_ITERATIONS)
+            for n, a in (("as read", al), ("mirrored", reference.align(ref, mirrored(joints), sk.height)))
+        ]
+        cost = [float(f.cost[-1]) if f is not None else float("inf") for f in fits]
+        sk.sides = {"as_read": cost[0], "mirrored": cost[1]}
+        if cost[0] <= cost[1]:
+            sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
+            return sk
     try:
-        ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size, start=start)
+        ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size, start=_start(ref, al))
     except ValueError:
         return sk
     if ps.winner == "skeleton":
         sk.search = ps.summary()
         return sk
     out = as_skeleton(ps)
-    out.agreement = sk.agreement
+    out.agreement, out.sides = sk.agreement, sk.sides
     return out
 
 

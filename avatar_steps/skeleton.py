@@ -114,6 +114,7 @@ class Skeleton:
     source: str = "skeleton"  # "skeleton" (read from the slices) or "search" (the body model's pose search)
     search: dict | None = None  # the pose search's ranking of its hypotheses, where it ran
     agreement: float | None = None  # mean silhouette IoU of the reference aligned to the geometric skeleton
+    sides: dict | None = None  # robust costs of the body posed as read and mirrored (left and right exchanged)
     aligned: object = None  # (reference, aligned) the check made, for the pipeline to reuse; not written
 
 
@@ -419,6 +420,7 @@ def skeleton_to_json(sk: Skeleton) -> dict:
         "height_m": float(sk.height),
         "source": sk.source,
         **({"silhouette_agreement": sk.agreement} if sk.agreement is not None else {}),
+        **({"sides_cost": sk.sides} if sk.sides is not None else {}),
         **({"search": sk.search} if sk.search is not None else {}),
     }
 
