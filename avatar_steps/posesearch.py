@@ -192,6 +192,14 @@ def arm_alternatives(h: Hypothesis) -> list:
     return out
 
 
+def _best_per_facing(ranked: list) -> list:
+    """The lowest-cost hypothesis of each facing (the name's part before the comma), by cost."""
+    best = {}
+    for h in ranked:
+        best.setdefault(h.name.split(",")[0], h)
+    return sorted(best.values(), key=lambda h: h.cost)
+
+
 def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
     s = h.start
     res = fit.fit_body(
@@ -235,29 +243,28 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
     if not ranked:
         raise ValueError("no posed body model gives a finite projection in every view")
-    # One arm at a time, from the leader's body: kept where it lowers the cost.
-    for h in arm_alternatives(ranked[0]):
-        res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
-        if res is not None:
-            h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
-        tried.append(h)
-    ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
-    # The best of each facing (and the skeleton's start) go on at full size, the FINALISTS of
-    # lowest cost among them; the lowest cost there wins (a short fit can rank a body facing
-    # backwards first while neither has settled yet).
+    # The best start of each facing (and the skeleton's), the FINALISTS of lowest cost among
+    # them, each refined alike: one arm at a time put elsewhere (kept where it lowers the cost),
+    # then fitted on at full size; the lowest cost there wins. Refining only the leader would
+    # hand it the win: a short fit can rank a body facing backwards first.
     fields = mapping.silhouette_fields(masks)
-    finals, best_of = [], {}
-    for h in ranked:
-        best_of.setdefault(h.name.split(",")[0], h)
-    for h in sorted(best_of.values(), key=lambda h: h.cost)[:FINALISTS]:
+    finals = []
+    for lead in _best_per_facing(ranked)[:FINALISTS]:
+        group = [lead]
+        for h in arm_alternatives(lead):
+            res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
+            if res is not None:
+                h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
+                group.append(h)
+            tried.append(h)
+        h = min(group, key=lambda g: g.cost)
         f = _fit(Hypothesis(h.name, _state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
         if f is not None:
-            finals.append((float(f.cost[-1]), h.name, f))
+            h.final_cost = float(f.cost[-1])
+            finals.append((h.final_cost, h.name, f))
     if not finals:
         raise ValueError("no posed body model gives a finite projection in every view")
     _, winner, final = min(finals, key=lambda c: c[0])
-    for h in tried:
-        h.final_cost = next((c for c, n, _ in finals if n == h.name), None)
     sil = reference.silhouettes(final.vertices, body_mod.rig().faces, cameras)
     iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
     J = final.joints
