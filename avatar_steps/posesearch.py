@@ -13,9 +13,9 @@ chest height (the shoulders' line runs left-right, so the body faces along one o
 perpendiculars; the other two directions are tried as well when the chest's cross-section is
 nearly round), both arms down or held out, scaled to the hull's height and stood on its floor at
 its centre; the geometric skeleton, where it was found, is one more. Each gets a short fit on
-views at half size. From the leader, each arm alone is then put down and level
-(:func:`arm_alternatives`), since people hold their arms differently; the best of each facing
-is fitted on at full size, and the lowest robust cost wins.
+views at half size. The best start of each of the two leading facings is then refined alike:
+each arm alone put down and level (:func:`arm_alternatives`), since people hold their arms
+differently, and fitted on at full size; the lowest robust cost wins.
 
 Frames: world metres, +Y up, the subject standing on the hull's lowest voxels.
 """
