@@ -327,7 +327,12 @@ def _pose(h_all, cameras, views, summary) -> list:
                 "pose_refused",
                 "doubtful",
                 f"the pose stage cannot read the hull as one standing person: "
-                f"{sk.part}: {sk.expected} (self-occlusion, or limbs that no view separates)",
+                f"{sk.part}: {sk.expected} (self-occlusion, or limbs that no view separates)"
+                + (
+                    ""
+                    if sk.part in pipeline.NOT_SEARCHED
+                    else "; the pose search (the body model fitted to the silhouettes) will be tried"
+                ),
                 value=None,
                 part=sk.part,
                 expected=sk.expected,
