@@ -86,12 +86,13 @@ def test_config_schema_rejects_bad_config(tmp_path):
 
 @pytest.mark.slow
 def test_sweep_keeps_going_past_a_refused_run(tmp_path):
-    """At 32^3 the skeleton refuses (the feet are too coarse); the sweep still ends with its table."""
-    cfg, res = _wolf_config(tmp_path, [32, 64], views=[4], keep_failed=True)
+    """From 2 views the skeleton refuses (no limb can be read from two silhouettes' cones); the
+    sweep still ends with its table."""
+    cfg, res = _wolf_config(tmp_path, [64], views=[2, 4], keep_failed=True)
     p = _snakemake(cfg)
     assert p.returncode == 0, p.stderr[-3000:]
-    failed = json.loads((res / "wolf" / "v4_r32" / "metrics.json").read_text())
-    assert failed["failed_stage"] == "skeleton" and "feet" in failed["failed"]
+    failed = json.loads((res / "wolf" / "v2_r64" / "metrics.json").read_text())
+    assert failed["failed_stage"] == "skeleton" and "skeleton.views" in failed["failed"], failed
     assert 0 < failed["hull_iou"] < 1
     ok = json.loads((res / "wolf" / "v4_r64" / "metrics.json").read_text())
     assert "failed" not in ok and ok["mpjpe_m"] < 0.08

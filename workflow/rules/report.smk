@@ -39,6 +39,10 @@ rule viewer:
     resources:
         mem_mb=500,
         runtime=5,
+    params:
+        failed=run_file(rf.FAILED),
     shell:
+        # A run a stage refused (keep_failed) has stand-ins for its avatar: empty ones here too.
+        "if [ -f {params.failed} ]; then : > {output.html}; : > {output.turntable}; else "
         "{sys.executable} {workflow.basedir}/workflow/scripts/viewer_html.py {input.glb} {output.html} 2> {log} && "
-        "{sys.executable} {workflow.basedir}/workflow/scripts/turntable_png.py {input.glb} {output.turntable} 2>> {log}"
+        "{sys.executable} {workflow.basedir}/workflow/scripts/turntable_png.py {input.glb} {output.turntable} 2>> {log}; fi"
