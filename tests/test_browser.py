@@ -99,21 +99,27 @@ def test_three_loads_the_skin_and_a_turned_bone_moves_the_limb(avatar):
 
 
 def test_the_viewer_turns_the_avatar_without_console_errors(avatar):
+    import re
+
     import cv2
 
     out, html = avatar
-    dom = chromium(html.as_uri(), "--dump-dom").stdout
+    dom = chromium(html.as_uri(), "--dump-dom", budget_ms=6000).stdout
     assert "<title>ready: 17 bones</title>" in dom, dom[:300]  # console.error would set "error: ..."
+    # It turns by itself: the turn the page reports has grown from 0 (how far depends on the
+    # machine's speed under virtual time, so only its sign is asserted).
+    yaw = re.search(r'data-yaw="([-0-9.]+)"', dom)
+    assert yaw and float(yaw.group(1)) > 0, dom[:300]
     shots = []
-    for ms in (3000, 6000):
-        p = out / f"turn_{ms}.png"
-        chromium(html.as_uri(), f"--screenshot={p}", budget_ms=ms)
+    for deg in (0, 90):
+        p = out / f"turn_{deg}.png"
+        chromium(html.as_uri() + f"?yaw={deg}&still", f"--screenshot={p}")
         shots.append(cv2.imread(str(p)).astype(int))
     bg = np.array([0x2A, 0x24, 0x20])  # BGR of the page's background
     drawn = [np.abs(s - bg).max(axis=2) > 30 for s in shots]
     assert all(0.03 < d.mean() < 0.6 for d in drawn), [d.mean() for d in drawn]
-    # Turning: the silhouettes three seconds apart differ.
-    assert iou(drawn[0], drawn[1]) < 0.95, iou(drawn[0], drawn[1])
+    # A quarter turn shows the body from the side: the silhouettes differ.
+    assert iou(drawn[0], drawn[1]) < 0.8, iou(drawn[0], drawn[1])
 
 
 HARNESS = """<!DOCTYPE html><html><head><title>harness</title><style>body{margin:0}</style></head><body>

@@ -7,11 +7,12 @@ imports) is taken from ``.venv/node/node_modules/three`` (``make setup``, pinned
 workflow/node/package.json) and put in the page as ``data:`` modules behind an import map,
 the glb as base64: the page works offline and from a cluster's file system. The avatar turns
 about its vertical axis (drag to turn it by hand); a slider bends the left elbow. The page's
-title says ``ready: N bones`` once drawn, or ``error: ...``.
+title says ``ready: N bones`` once drawn, or ``error: ...``; the body's ``data-yaw`` the
+current turn in degrees.
 
 Query parameters (for tests): ``w``, ``h`` (canvas pixels), ``fov`` (vertical, degrees),
 ``eye`` and ``target`` (``x,y,z`` metres), ``bend`` (``joint:degrees:axis``, axis x, y or z),
-``still`` (no turning), ``flat`` (unlit white on black: the silhouette).
+``yaw`` (the starting turn, degrees), ``still`` (no turning), ``flat`` (unlit white on black: the silhouette).
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ const GLB = "GLB_BASE64";
 const bytes = Uint8Array.from(atob(GLB), (c) => c.charCodeAt(0));
 const root = new THREE.Group();
 scene.add(root);
-let bones = {}, mesh = null, yaw = 0, drag = null;
+let bones = {}, mesh = null, yaw = (Number(q.get("yaw")) || 0) * Math.PI / 180, drag = null;
 new GLTFLoader().parse(bytes.buffer, "", (gltf) => {
   root.add(gltf.scene);
   gltf.scene.traverse((o) => {
@@ -86,7 +87,11 @@ function turn(name, deg, axis) {
   const a = new THREE.Vector3(axis === "x" ? 1 : 0, axis === "y" ? 1 : 0, axis === "z" ? 1 : 0);
   bones[name].quaternion.setFromAxisAngle(a, (deg * Math.PI) / 180);
 }
-function draw() { root.rotation.y = yaw; renderer.render(scene, camera); }
+function draw() {
+  root.rotation.y = yaw;
+  document.body.dataset.yaw = ((yaw * 180) / Math.PI).toFixed(1);
+  renderer.render(scene, camera);
+}
 document.getElementById("bend").addEventListener("input", (e) => {
   document.getElementById("deg").textContent = e.target.value;
   turn("l_elbow", Number(e.target.value), "x");
