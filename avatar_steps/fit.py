@@ -17,7 +17,7 @@ masks agree in both directions, in every view:
 
 Jacobians: the vertices' exact derivatives through the skinning and the shape blend
 (:class:`avatar_steps.skinning.SkinnedPoints`), chained through the projection and the
-distance transforms' gradients. The iterations stop when one gains less than 3 % of the cost
+distance transforms' gradients. The iterations stop when one gains less than 1 % of the cost
 (:data:`LEVELS`; about 8 on a synthetic subject). Vertices inside every mask give no rows. A free-form refinement then
 moves the full mesh's outline onto the silhouettes
 (:func:`avatar_steps.mapping.refine_silhouettes`), regularised by the mesh
@@ -68,7 +68,8 @@ SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
 # turn. One level: a coarse one first (6 cm, every 4th outline pixel) saved no time and moved
 # wolf's MPJPE by 10 % (docs/performance.md), the per-evaluation cost being the model's
 # skeleton and the views' lookups more than the vertex count.
-LEVELS = ((SAMPLE_SPACING_M, OUTLINE_STRIDE, 3e-2),)
+# A gain of 1 % ends it: at 3 % wolf's fit MPJPE grew from 2.6 to 3.5 mm (64^3) for 0.1 s less.
+LEVELS = ((SAMPLE_SPACING_M, OUTLINE_STRIDE, 1e-2),)
 
 
 @dataclass
@@ -261,7 +262,16 @@ class _Problem:
 
 
 def fit_body(
-    cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12, fields=None
+    cameras,
+    masks,
+    shape0,
+    body_pose0,
+    scale0,
+    rotation0,
+    translation0,
+    max_iterations: int = 12,
+    fields=None,
+    tol: float | None = None,
 ) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 
@@ -278,12 +288,13 @@ def fit_body(
     max_iterations : Levenberg-Marquardt iterations (each one Jacobian) of the finest level;
         the coarser levels take at most as many.
     fields : the masks' :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
+    tol : the relative gain that ends every level, instead of :data:`LEVELS`' own.
     """
     m = body_mod.model()
     # Sampled on the template mesh: the same vertices whatever the start.
     template = np.asarray(m._assets.template_vertices)
     fields = silhouette_fields(masks) if fields is None else fields
-    levels = [(sample_vertices(template, sp), stride, tol) for sp, stride, tol in LEVELS]
+    levels = [(sample_vertices(template, sp), stride, t if tol is None else tol) for sp, stride, t in LEVELS]
     prob = _Problem(cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, levels[-1][0])
 
     last = {}  # the samples of the last residuals: a Jacobian at an accepted step reuses them
@@ -305,9 +316,9 @@ def fit_body(
     x[:6] = np.clip(x[:6], 0.0, 1.0)
     lo, hi = _bounds(len(x))
     evaluations, costs = 0, []
-    for idx, stride, tol in levels:
+    for idx, stride, gain in levels:
         prob.set_level(idx, stride)
-        x, e, c = levenberg_marquardt(evaluate, x, lower=lo, upper=hi, max_iterations=max_iterations, tol=tol)
+        x, e, c = levenberg_marquardt(evaluate, x, lower=lo, upper=hi, max_iterations=max_iterations, tol=gain)
         evaluations += e
         costs = costs or c[:1]
         costs = [costs[0], c[-1]]

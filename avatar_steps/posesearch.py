@@ -37,6 +37,7 @@ ARM_ABDUCTION_DEG = (0.0, 35.0)  # both upper arms at the rest A-pose, or held o
 ARM_ALTERNATIVES_DEG = (0.0, 70.0)  # then each arm on its own: at rest, or level
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
+SEARCH_TOL = 3e-2  # a fit of the search ends at a gain under 3 % (the fit method's own rule: 1 %)
 FINALISTS = 2
 SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
 ROUND_CHEST = 1.15  # chest cross-sections with axes closer than this ratio: every facing is tried
@@ -212,6 +213,7 @@ def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
         s["translation"],
         max_iterations=iterations,
         fields=fields,
+        tol=SEARCH_TOL,
     )
     return res if np.all(np.isfinite(res.vertices)) and np.isfinite(res.cost[-1]) else None
 
