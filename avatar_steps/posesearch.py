@@ -37,6 +37,7 @@ ARM_ABDUCTION_DEG = (0.0, 35.0)  # both upper arms at the rest A-pose, or held o
 ARM_ALTERNATIVES_DEG = (0.0, 70.0)  # then each arm on its own: at rest, or level
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
+FEET_TOLERANCE_PX = 2.0  # a foot vertex this far outside a silhouette counts as outside it
 SEARCH_TOL = 3e-2  # a fit of the search ends at a gain under 3 % (the fit method's own rule: 1 %)
 FINALISTS = 2
 SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
@@ -58,6 +59,8 @@ class Hypothesis:
     rms_px: float = float("inf")
     result: object = None  # fit.FitResult
     final_cost: float | None = None  # at full size, for the finalists
+    feet_outside: float | None = None  # share of the finalist's foot vertices outside a silhouette
+    yaw: float | None = None  # the facing it starts from (degrees about +Y), for the chest's starts
 
 
 @dataclass
@@ -71,12 +74,14 @@ class PoseSearch:
     winner: str
     hypotheses: list = field(default_factory=list)  # [{"name", "cost", "rms_px"}], in the order tried
     iou: float = 0.0  # mean silhouette IoU of the winner's body
+    inside: float = 0.0  # mean share of the winner's silhouettes inside the masks
     elapsed_s: float = 0.0
 
     def summary(self) -> dict:
         return {
             "winner": self.winner,
             "silhouette_iou": self.iou,
+            "silhouette_inside": self.inside,
             "rms_px": float(self.fit.rms_px),
             "hypotheses": self.hypotheses,
             "elapsed_s": self.elapsed_s,
@@ -135,7 +140,8 @@ def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | N
     for turn in turns:
         for arms in ARM_ABDUCTION_DEG:
             yaw = (base + turn) % 360.0
-            out.append(Hypothesis(f"yaw {round(yaw) % 360}, arms {arms:.0f}", start_state(H, y0, c, yaw, arms)))
+            name = f"yaw {round(yaw) % 360}, arms {arms:.0f}"
+            out.append(Hypothesis(name, start_state(H, y0, c, yaw, arms), yaw=yaw))
     return out
 
 
@@ -193,11 +199,43 @@ def arm_alternatives(h: Hypothesis) -> list:
     return out
 
 
-def _best_per_facing(ranked: list) -> list:
-    """The lowest-cost hypothesis of each facing (the name's part before the comma), by cost."""
+def feet_outside(vertices: np.ndarray, cameras, fields, tolerance_px: float = FEET_TOLERANCE_PX) -> float:
+    """The share of the body's foot vertices (world, (N, 3) of the model's mesh) that some view
+    sees more than ``tolerance_px`` outside its silhouette (``fields``: the views'
+    :func:`avatar_steps.mapping.silhouette_fields`), i.e. outside the visual hull.
+
+    The silhouettes of a body facing backwards, its left and right exchanged, differ from the
+    true ones mostly at the feet, which point forwards: at 4 views the robust cost can rank it
+    first, its feet cannot hide behind the heels of the true ones.
+    """
+    rig = body_mod.rig()
+    feet = np.isin(rig.parts, [body_mod.PARTS.index("l_foot"), body_mod.PARTS.index("r_foot")])
+    P = np.asarray(vertices, float)[feet]
+    out = np.zeros(len(P), bool)
+    for cam, (sd, _, _) in zip(cameras, fields):
+        uv = cam.project(P)[0]
+        u = np.clip(np.round(uv[:, 0]).astype(int), 0, sd.shape[1] - 1)
+        v = np.clip(np.round(uv[:, 1]).astype(int), 0, sd.shape[0] - 1)
+        out |= sd[v, u] > tolerance_px
+    return float(out.mean()) if len(P) else 0.0
+
+
+def fitted_yaw(joints: dict) -> float:
+    """The facing of a body's joints about +Y, degrees in [0, 360) (0 faces +Z, 90 faces +X)."""
+    left = np.asarray(joints["l_hip"], float) - np.asarray(joints["r_hip"], float)
+    fwd = np.cross(left, [0.0, 1.0, 0.0])
+    return float(np.degrees(np.arctan2(fwd[0], fwd[2])) % 360.0)
+
+
+def _best_per_facing(ranked: list, facings: list) -> list:
+    """The lowest-cost hypothesis of each of ``facings`` (yaws, degrees), by cost. A hypothesis
+    counts for the facing nearest to where its fit turned the body (the skeleton's start too,
+    so that it does not take the place of the opposite facing)."""
     best = {}
     for h in ranked:
-        best.setdefault(h.name.split(",")[0], h)
+        y = fitted_yaw(h.result.joints)
+        near = min(facings, key=lambda f: abs((y - f + 180.0) % 360.0 - 180.0))
+        best.setdefault(near, h)
     return sorted(best.values(), key=lambda h: h.cost)
 
 
@@ -228,8 +266,10 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     start : the geometric skeleton's aligned reference (``aligned.json``'s fields), or None.
 
     Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit on views at
-    :data:`SEARCH_SCALE`; the :data:`FINALISTS` of lowest robust cost are fitted on for
-    :data:`FINAL_ITERATIONS` at full size, and the lowest cost there wins. Raises ValueError when no hypothesis
+    :data:`SEARCH_SCALE`; the best of each facing (where its fit turned the body), the
+    :data:`FINALISTS` of lowest robust cost among them, are fitted on for
+    :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
+    its feet outside the silhouettes (:func:`feet_outside`), wins. Raises ValueError when no hypothesis
     gives a finite body (cameras that do not look at the hull).
     """
     from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
@@ -251,7 +291,8 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     # hand it the win: a short fit can rank a body facing backwards first.
     fields = mapping.silhouette_fields(masks)
     finals = []
-    for lead in _best_per_facing(ranked)[:FINALISTS]:
+    facings = [h.yaw for h in tried if h.yaw is not None]
+    for lead in _best_per_facing(ranked, facings)[:FINALISTS]:
         group = [lead]
         for h in arm_alternatives(lead):
             res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
@@ -262,13 +303,14 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         h = min(group, key=lambda g: g.cost)
         f = _fit(Hypothesis(h.name, _state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
         if f is not None:
-            h.final_cost = float(f.cost[-1])
-            finals.append((h.final_cost, h.name, f))
+            h.final_cost, h.feet_outside = float(f.cost[-1]), feet_outside(f.vertices, cameras, fields)
+            finals.append((h.final_cost * (1.0 + h.feet_outside), h.name, f))
     if not finals:
         raise ValueError("no posed body model gives a finite projection in every view")
     _, winner, final = min(finals, key=lambda c: c[0])
     sil = reference.silhouettes(final.vertices, body_mod.rig().faces, cameras)
     iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
+    inside = float(np.mean([(a & m).sum() / max(a.sum(), 1) for a, m in zip(sil, masks)]))
     J = final.joints
     left = np.asarray(J["l_hip"]) - np.asarray(J["r_hip"])
     fwd = np.cross(left, [0.0, 1.0, 0.0])
@@ -281,14 +323,34 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         float(J["head_top"][1] - y0),
         final,
         winner,
-        [{"name": h.name, "cost": h.cost, "rms_px": h.rms_px, "final_cost": h.final_cost} for h in tried],
+        [
+            {
+                "name": h.name,
+                "cost": h.cost,
+                "rms_px": h.rms_px,
+                "final_cost": h.final_cost,
+                "feet_outside": h.feet_outside,
+            }
+            for h in tried
+        ],
         iou,
+        inside,
         time.perf_counter() - t,
     )
 
 
 VERIFY_IOU = 0.7  # the aligned reference's mean silhouette IoU under which the search re-examines a skeleton
 MIN_SEARCH_IOU = 0.7  # mean silhouette IoU below which the searched body does not explain the views
+# ... unless the body stands inside the silhouettes, the rest being loose clothes (a long dress
+# at 4 views: IoU 0.66-0.69, 90-92 % inside, on the population's calibration half).
+CLOTHED_MIN_IOU = 0.6
+CLOTHED_MIN_INSIDE = 0.85
+
+
+def explains(ps: PoseSearch) -> bool:
+    """Whether the searched body explains the silhouettes: mean IoU at least :data:`MIN_SEARCH_IOU`,
+    or :data:`CLOTHED_MIN_IOU` with :data:`CLOTHED_MIN_INSIDE` of its silhouettes inside the masks."""
+    return ps.iou >= MIN_SEARCH_IOU or (ps.iou >= CLOTHED_MIN_IOU and ps.inside >= CLOTHED_MIN_INSIDE)
 
 
 def _start(ref, al) -> dict:
@@ -315,7 +377,8 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
     The reference aligned to it gives its mean silhouette IoU (``sk.agreement``). Above
     :data:`VERIFY_IOU`, its sides are confirmed: the body model posed by the skeleton and by its
     mirror image (left and right exchanged, so facing the other way) get a short fit each, and
-    the lower robust cost must be the skeleton's (``sk.sides``). Under the IoU (a limb misread)
+    the lower robust cost, raised by the share of the feet outside (:func:`feet_outside`), must
+    be the skeleton's (``sk.sides``). Under the IoU (a limb misread)
     or where the mirror fits better, the pose search runs with the aligned skeleton as one of its
     hypotheses; the lowest robust cost wins."""
     from avatar_steps import reference, skeleton
@@ -332,7 +395,11 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
             _fit(Hypothesis(n, _start(ref, a)), small_cams, small_masks, fields, SIDE_ITERATIONS)
             for n, a in (("as read", al), ("mirrored", reference.align(ref, mirrored(joints), sk.height)))
         ]
-        cost = [float(f.cost[-1]) if f is not None else float("inf") for f in fits]
+        # The same rule as the search's final: the robust cost, raised by the feet outside.
+        cost = [
+            float(f.cost[-1]) * (1.0 + feet_outside(f.vertices, small_cams, fields)) if f is not None else float("inf")
+            for f in fits
+        ]
         sk.sides = {"as_read": cost[0], "mirrored": cost[1]}
         if cost[0] <= cost[1]:
             sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
@@ -358,11 +425,12 @@ def searched_skeleton(refusal, cams, masks, occ, grid):
         ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size)
     except ValueError as e:
         return SkeletonError(refusal.part, f"{refusal.expected}; nor does the body model fit ({e})")
-    if ps.iou < MIN_SEARCH_IOU:
+    if not explains(ps):
         return SkeletonError(
             refusal.part,
             f"{refusal.expected}; nor does the posed body model explain the silhouettes "
-            f"(mean IoU {ps.iou:.2f}, at least {MIN_SEARCH_IOU} expected)",
+            f"(mean IoU {ps.iou:.2f} with {ps.inside:.0%} of it inside them; at least {MIN_SEARCH_IOU}, "
+            f"or {CLOTHED_MIN_IOU} with {CLOTHED_MIN_INSIDE:.0%} inside, expected)",
         )
     return as_skeleton(ps)
 
