@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy import ndimage
 from conftest import POSES, REPO, run_cli
 
 from avatar_steps import body, hull, skeleton, slicing
@@ -106,6 +107,25 @@ def test_refuses_a_stray_blob(wolf_hull):
     occ = wolf_hull.occupancy.copy()
     occ[-13:-1, 5:17, -13:-1] = True  # a 30 cm box beside the body
     assert "one person" in _refuses(occ, wolf_hull.grid, "body")
+
+
+def test_a_hull_cut_across_is_one_person(wolf_hull):
+    """A band carved out of the hips (a garment the colour of the plate) leaves two pieces, one
+    above the other: one person, not two; the same upper piece moved beside the legs is two."""
+    occ = wolf_hull.occupancy.copy()
+    ys = np.nonzero(occ.any(axis=(0, 2)))[0]
+    cut = ys[0] + int(0.5 * len(ys))
+    occ[:, cut : cut + 3] = False
+    lab, n = ndimage.label(occ, structure=np.ones((3, 3, 3), bool))
+    assert n >= 2
+    skeleton._check_one_body(occ, wolf_hull.grid.voxel_size)  # no refusal
+    # The legs beside the upper body instead of under it (a grid widened along x): two bodies.
+    legs, upper = occ.copy(), occ.copy()
+    legs[:, cut:] = False
+    upper[:, :cut] = False
+    apart = np.concatenate([upper, np.zeros_like(occ[:8]), legs], axis=0)
+    with pytest.raises(skeleton.SkeletonError, match="one person"):
+        skeleton._check_one_body(apart, wolf_hull.grid.voxel_size)
 
 
 def test_small_phantoms_are_dropped(wolf_hull):
