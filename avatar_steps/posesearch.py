@@ -39,9 +39,12 @@ SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
 FEET_TOLERANCE_PX = 2.0  # a foot vertex this far outside a silhouette counts as outside it
 SEARCH_TOL = 3e-2  # a fit of the search ends at a gain under 3 % (the fit method's own rule: 1 %)
-FINALISTS = 2
 SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
-ROUND_CHEST = 1.15  # chest cross-sections with axes closer than this ratio: every facing is tried
+# Facings tried, degrees from a normal of the chest's axis: every eighth of a turn. A hull of 4
+# views has cross-sections shaped by the cameras more than by the chest (calibration member 6:
+# its axis 43 degrees off), and a fit started further than 45 degrees off stays there.
+TURNS = tuple(float(a) for a in range(0, 360, 45))
+OPPOSITE_DEG = 135.0  # a finalist faces at least this far from the leader's facing
 CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
 # The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
 # transforms and outlines cost a quarter); the winner is fitted on at full size.
@@ -131,13 +134,12 @@ def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_d
 def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | None = None) -> list:
     """The search's starts (:class:`Hypothesis`): ``start`` (the geometric skeleton's aligned
     reference, when there is one) first, then facings from the hull's chest axis by arm poses."""
-    y0, H, c, axis, ratio = hull_frame(occupancy, origin, voxel_size)
+    y0, H, c, axis, _ = hull_frame(occupancy, origin, voxel_size)
     # Facing cross(left, up) = (-az, 0, ax) for the left-right axis (ax, az); its yaw about +Y
     # (0 faces +Z, 90 faces +X). Which way along the axis is left is what the search finds.
     base = float(np.degrees(np.arctan2(-axis[1], axis[0])))
-    turns = (0.0, 180.0, 90.0, 270.0) if ratio < ROUND_CHEST else (0.0, 180.0)
     out = [Hypothesis("skeleton", start)] if start is not None else []
-    for turn in turns:
+    for turn in TURNS:
         for arms in ARM_ABDUCTION_DEG:
             yaw = (base + turn) % 360.0
             name = f"yaw {round(yaw) % 360}, arms {arms:.0f}"
@@ -227,16 +229,30 @@ def fitted_yaw(joints: dict) -> float:
     return float(np.degrees(np.arctan2(fwd[0], fwd[2])) % 360.0)
 
 
-def _best_per_facing(ranked: list, facings: list) -> list:
-    """The lowest-cost hypothesis of each of ``facings`` (yaws, degrees), by cost. A hypothesis
-    counts for the facing nearest to where its fit turned the body (the skeleton's start too,
-    so that it does not take the place of the opposite facing)."""
+def _angle(a: float, b: float) -> float:
+    """The angle between two facings, degrees in [0, 180]."""
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def finalists(ranked: list, facings: list) -> list:
+    """The best hypothesis of each of the two leading facings, and the best one facing at least
+    :data:`OPPOSITE_DEG` away from the leader where neither does. A hypothesis faces where its
+    fit turned the body (the skeleton's start too), to the nearest of ``facings`` (yaws,
+    degrees). A body facing backwards, its left and right exchanged, casts nearly the same
+    silhouettes: it is always refined beside the leader, for the final's feet to tell them apart."""
+
+    def facing(h):
+        y = fitted_yaw(h.result.joints)
+        return min(facings, key=lambda f: _angle(y, f))
+
     best = {}
     for h in ranked:
-        y = fitted_yaw(h.result.joints)
-        near = min(facings, key=lambda f: abs((y - f + 180.0) % 360.0 - 180.0))
-        best.setdefault(near, h)
-    return sorted(best.values(), key=lambda h: h.cost)
+        best.setdefault(facing(h), h)
+    lead = sorted(best.items(), key=lambda kv: kv[1].cost)
+    out = [h for _, h in lead[:2]]
+    if all(_angle(f, lead[0][0]) < OPPOSITE_DEG for f, _ in lead[:2]):
+        out += [h for f, h in lead[2:] if _angle(f, lead[0][0]) >= OPPOSITE_DEG][:1]
+    return out
 
 
 def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
@@ -266,9 +282,8 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     start : the geometric skeleton's aligned reference (``aligned.json``'s fields), or None.
 
     Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit on views at
-    :data:`SEARCH_SCALE`; the best of each facing (where its fit turned the body), the
-    :data:`FINALISTS` of lowest robust cost among them, are fitted on for
-    :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
+    :data:`SEARCH_SCALE`; the best of the two leading facings and the best facing the other way
+    (:func:`finalists`) are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
     its feet outside the silhouettes (:func:`feet_outside`), wins. Raises ValueError when no hypothesis
     gives a finite body (cameras that do not look at the hull).
     """
@@ -285,14 +300,13 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
     if not ranked:
         raise ValueError("no posed body model gives a finite projection in every view")
-    # The best start of each facing (and the skeleton's), the FINALISTS of lowest cost among
-    # them, each refined alike: one arm at a time put elsewhere (kept where it lowers the cost),
-    # then fitted on at full size; the lowest cost there wins. Refining only the leader would
-    # hand it the win: a short fit can rank a body facing backwards first.
+    # The two leading facings and the best one facing the other way, each refined alike: one arm at a time put
+    # elsewhere (kept where it lowers the cost), then fitted on at full size. Refining only the
+    # leader would hand it the win: a short fit can rank a body facing backwards first.
     fields = mapping.silhouette_fields(masks)
     finals = []
     facings = [h.yaw for h in tried if h.yaw is not None]
-    for lead in _best_per_facing(ranked, facings)[:FINALISTS]:
+    for lead in finalists(ranked, facings):
         group = [lead]
         for h in arm_alternatives(lead):
             res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)

@@ -87,14 +87,14 @@ def test_swapped_limbs_are_named():
 
 
 def test_hypotheses_face_across_the_chest():
-    """A hull whose chest is wide along X gets facings along +Z and -Z (and both sides tried)."""
+    """A hull whose chest is wide along X gets facings along +Z and -Z, and every 45 degrees between."""
     occ = np.zeros((40, 90, 20), bool)
     occ[5:35, :, 4:16] = True  # 30 voxels wide in x, 12 deep in z
     y0, H, c, axis, ratio = posesearch.hull_frame(occ, (0.0, 0.0, 0.0), 0.02)
     assert abs(abs(axis[0]) - 1) < 1e-6 and ratio > 2 and abs(H - 1.8) < 1e-9 and y0 == 0
     names = [h.name for h in posesearch.hypotheses(occ, (0.0, 0.0, 0.0), 0.02)]
     yaws = sorted({int(n.split(",")[0].split()[1]) for n in names})
-    assert yaws == [0, 180], names
+    assert yaws == list(range(0, 360, 45)), names
 
 
 @pytest.mark.parametrize("name", ["arms_crossed", "hands_on_hips"])
