@@ -107,3 +107,19 @@ def test_arms_against_the_torso_get_a_pose(name):
     assert isinstance(sk, skeleton.Skeleton), sk
     assert _mpjpe(sk.joints, ds.body.joints) <= 0.04
     assert evaluate.swapped_limbs(sk.joints, ds.body.joints) == []
+
+
+def test_a_body_facing_backwards_has_its_feet_outside():
+    """Turned half a turn about its own vertical axis, the body casts nearly its own silhouettes
+    in 4 views 90 degrees apart, but its feet point backwards, out of the silhouettes."""
+    from scipy.spatial.transform import Rotation
+
+    from avatar_steps import mapping
+
+    ds, cams, masks = _render("wolf", views=4)
+    fields = mapping.silhouette_fields(masks)
+    V = np.asarray(ds.body.vertices, float)
+    c = (np.asarray(ds.body.joints["l_hip"]) + np.asarray(ds.body.joints["r_hip"])) / 2
+    turned = (V - c) @ Rotation.from_euler("y", 180, degrees=True).as_matrix().T + c
+    right, wrong = posesearch.feet_outside(V, cams, fields), posesearch.feet_outside(turned, cams, fields)
+    assert right <= 0.05 and wrong >= 0.3, (right, wrong)

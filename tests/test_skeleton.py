@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-from scipy import ndimage
 from conftest import POSES, REPO, run_cli
+from scipy import ndimage
 
 from avatar_steps import body, hull, skeleton, slicing
 from avatar_steps.dataset import select_views
