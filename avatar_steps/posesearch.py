@@ -34,7 +34,9 @@ from avatar_steps.skeleton import LIMBS, Skeleton
 
 START_SHAPE = (0.5,) * 6  # the phenotype every hypothesis starts from
 ARM_ABDUCTION_DEG = (0.0, 35.0)  # both upper arms at the rest A-pose, or held out: the first round
-ARM_ALTERNATIVES_DEG = (0.0, 70.0)  # then each arm on its own: at rest, or level
+ARM_ALTERNATIVES = ("0", "70", "hips")  # then each arm on its own: at rest, level, on the hip
+# Hands on the hips: the upper arm 20 degrees out, the forearm bent 100 degrees and turned 60.
+HANDS_ON_HIPS_DEG = {"upperarm01": (0.0, 0.0, 20.0), "lowerarm01": (60.0, 0.0, -100.0)}
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
 FEET_TOLERANCE_PX = 2.0  # a foot vertex this far outside a silhouette counts as outside it
@@ -44,7 +46,6 @@ SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
 # views has cross-sections shaped by the cameras more than by the chest (calibration member 6:
 # its axis 43 degrees off), and a fit started further than 45 degrees off stays there.
 TURNS = tuple(float(a) for a in range(0, 360, 45))
-OPPOSITE_DEG = 135.0  # a finalist faces at least this far from the leader's facing
 CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
 # The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
 # transforms and outlines cost a quarter); the winner is fitted on at full size.
@@ -183,21 +184,35 @@ def _state(r) -> dict:
     }
 
 
+def _arm_rotations(kind: str, side: str) -> dict:
+    """Local rotations (degrees) of one side's arm bones for an :data:`ARM_ALTERNATIVES` pose."""
+    flip = np.array([1.0, 1.0, 1.0]) if side == "L" else np.array([1.0, -1.0, -1.0])  # left to right
+    if kind == "hips":
+        return {f"{b}.{side}": tuple(np.asarray(r) * flip) for b, r in HANDS_ON_HIPS_DEG.items()}
+    return {f"upperarm01.{side}": tuple(np.array([0.0, 0.0, float(kind)]) * flip)} if float(kind) else {}
+
+
 def arm_alternatives(h: Hypothesis) -> list:
-    """Starts from ``h``'s fitted body with one arm put elsewhere: each side's upper arm at each
-    of :data:`ARM_ALTERNATIVES_DEG` (the rest as fitted), its forearm straight as at rest. The
-    search's first round turns both arms alike; a person often holds them differently."""
+    """Starts from ``h``'s fitted body with its arms put elsewhere: each side's arm alone at each
+    of :data:`ARM_ALTERNATIVES` (the rest as fitted; a raised arm's forearm straight), and both
+    hands on the hips. The search's first round turns both arms alike and straight; a person
+    often holds them differently."""
     rows = _arm_rows()
     out = []
-    for arms in ARM_ALTERNATIVES_DEG:
-        rot = {"upperarm01.L": (0.0, 0.0, arms), "upperarm01.R": (0.0, 0.0, -arms)} if arms else None
-        pose = body_mod.pose_body(START_SHAPE, rotations_deg=rot).params["body_pose"][0]
-        for side, (up, low) in rows.items():
+    for kind in ARM_ALTERNATIVES:
+        for sides in ("L", "R", "LR") if kind == "hips" else ("L", "R"):
+            rot = {}
+            for side in sides:
+                rot.update(_arm_rotations(kind, side))
+            pose = body_mod.pose_body(START_SHAPE, rotations_deg=rot or None).params["body_pose"][0]
             st = _state(h.result)
             bp = np.array(st["body_pose"], float)
-            bp[up], bp[low] = pose[up], pose[low]
+            for side in sides:
+                up, low = rows[side]
+                bp[up], bp[low] = pose[up], pose[low]
             st["body_pose"] = bp
-            out.append(Hypothesis(f"{h.name.split(',')[0]}, {side} arm {arms:.0f}", st))
+            what = "hands on hips" if sides == "LR" else f"{sides} arm {kind}"
+            out.append(Hypothesis(f"{h.name.split(',')[0]}, {what}", st))
     return out
 
 
@@ -235,24 +250,26 @@ def _angle(a: float, b: float) -> float:
 
 
 def finalists(ranked: list, facings: list) -> list:
-    """The best hypothesis of each of the two leading facings, and the best one facing at least
-    :data:`OPPOSITE_DEG` away from the leader where neither does. A hypothesis faces where its
-    fit turned the body (the skeleton's start too), to the nearest of ``facings`` (yaws,
-    degrees). A body facing backwards, its left and right exchanged, casts nearly the same
-    silhouettes: it is always refined beside the leader, for the final's feet to tell them apart."""
-
-    def facing(h):
-        y = fitted_yaw(h.result.joints)
-        return min(facings, key=lambda f: _angle(y, f))
-
+    """The best hypothesis of each of the two leading facings. A hypothesis faces where its fit
+    turned the body (the skeleton's start too), to the nearest of ``facings`` (yaws, degrees)."""
     best = {}
     for h in ranked:
-        best.setdefault(facing(h), h)
-    lead = sorted(best.items(), key=lambda kv: kv[1].cost)
-    out = [h for _, h in lead[:2]]
-    if all(_angle(f, lead[0][0]) < OPPOSITE_DEG for f, _ in lead[:2]):
-        out += [h for f, h in lead[2:] if _angle(f, lead[0][0]) >= OPPOSITE_DEG][:1]
-    return out
+        y = fitted_yaw(h.result.joints)
+        best.setdefault(min(facings, key=lambda f: _angle(y, f)), h)
+    return sorted(best.values(), key=lambda h: h.cost)[:2]
+
+
+def twin(h: Hypothesis, floor_y: float) -> Hypothesis:
+    """A start facing the other way from ``h``'s fitted body: the reference aligned to its joints
+    with left and right exchanged (:func:`mirrored`), so that every joint stays where it is. At
+    few views the two cast nearly the same silhouettes; only the feet and the profile tell them
+    apart."""
+    from avatar_steps import reference
+
+    J = {k: np.asarray(v, float) for k, v in h.result.joints.items()}
+    ref = reference.make_reference()
+    al = reference.align(ref, mirrored(J), float(J["head_top"][1] - floor_y))
+    return Hypothesis(f"{h.name.split(',')[0]}, turned", _start(ref, al))
 
 
 def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
@@ -282,8 +299,8 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     start : the geometric skeleton's aligned reference (``aligned.json``'s fields), or None.
 
     Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit on views at
-    :data:`SEARCH_SCALE`; the best of the two leading facings and the best facing the other way
-    (:func:`finalists`) are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
+    :data:`SEARCH_SCALE`; the best of the two leading facings (:func:`finalists`) and the
+    leader's :func:`twin` are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
     its feet outside the silhouettes (:func:`feet_outside`), wins. Raises ValueError when no hypothesis
     gives a finite body (cameras that do not look at the hull).
     """
@@ -300,13 +317,21 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
     if not ranked:
         raise ValueError("no posed body model gives a finite projection in every view")
-    # The two leading facings and the best one facing the other way, each refined alike: one arm at a time put
-    # elsewhere (kept where it lowers the cost), then fitted on at full size. Refining only the
-    # leader would hand it the win: a short fit can rank a body facing backwards first.
+    # The two leading facings, each refined alike: one arm at a time put elsewhere (kept where it
+    # lowers the cost), then fitted on at full size; and the leader's twin facing the other way.
+    # Refining only the leader would hand it the win: a short fit can rank a body facing
+    # backwards first.
     fields = mapping.silhouette_fields(masks)
     finals = []
     facings = [h.yaw for h in tried if h.yaw is not None]
-    for lead in finalists(ranked, facings):
+
+    def final(h):
+        f = _fit(Hypothesis(h.name, _state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
+        if f is not None:
+            h.final_cost, h.feet_outside = float(f.cost[-1]), feet_outside(f.vertices, cameras, fields)
+            finals.append((h.final_cost * (1.0 + h.feet_outside), h.name, f))
+
+    for i, lead in enumerate(finalists(ranked, facings)):
         group = [lead]
         for h in arm_alternatives(lead):
             res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
@@ -315,10 +340,14 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
                 group.append(h)
             tried.append(h)
         h = min(group, key=lambda g: g.cost)
-        f = _fit(Hypothesis(h.name, _state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
-        if f is not None:
-            h.final_cost, h.feet_outside = float(f.cost[-1]), feet_outside(f.vertices, cameras, fields)
-            finals.append((h.final_cost * (1.0 + h.feet_outside), h.name, f))
+        final(h)
+        if i == 0:
+            tw = twin(h, hull_frame(occupancy, origin, voxel_size)[0])
+            res = _fit(tw, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
+            tried.append(tw)
+            if res is not None:
+                tw.cost, tw.rms_px, tw.result = float(res.cost[-1]), float(res.rms_px), res
+                final(tw)
     if not finals:
         raise ValueError("no posed body model gives a finite projection in every view")
     _, winner, final = min(finals, key=lambda c: c[0])
