@@ -18,10 +18,9 @@ masks agree in both directions, in every view:
 Jacobians: the vertices' exact derivatives through the skinning and the shape blend
 (:class:`avatar_steps.skinning.SkinnedPoints`), chained through the projection and the
 distance transforms' gradients. The iterations stop when one gains less than 1 % of the cost
-(:data:`LEVELS`; about 8 on a synthetic subject). Vertices inside every mask give no rows. A free-form refinement then
-moves the full mesh's outline onto the silhouettes
-(:func:`avatar_steps.mapping.refine_silhouettes`), regularised by the mesh
-Laplacian and kept inside the visual hull.
+(:data:`LEVELS`). Vertices inside every mask give no rows. A free-form refinement then moves
+the full mesh's outline onto the silhouettes (:func:`avatar_steps.mapping.refine_silhouettes`),
+regularised by the mesh Laplacian and kept inside the visual hull.
 
 Frames: world metres, +Y up; pixels with (0, 0) the centre of the top-left pixel.
 """
@@ -67,8 +66,8 @@ SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
 # Coarse to fine: (vertex spacing m, outline stride px, relative gain that ends the level), in
 # turn. One level: a coarse one first (6 cm, every 4th outline pixel) saved no time and moved
 # wolf's MPJPE by 10 % (docs/performance.md), the per-evaluation cost being the model's
-# skeleton and the views' lookups more than the vertex count.
-# A gain of 1 % ends it: at 3 % wolf's fit MPJPE grew from 2.6 to 3.5 mm (64^3) for 0.1 s less.
+# skeleton and the views' lookups more than the vertex count. A gain of 1 % ends it (3 %: wolf's
+# fit MPJPE 3.5 mm instead of 2.6 at 64^3, for 0.1 s less).
 LEVELS = ((SAMPLE_SPACING_M, OUTLINE_STRIDE, 1e-2),)
 
 
@@ -262,16 +261,7 @@ class _Problem:
 
 
 def fit_body(
-    cameras,
-    masks,
-    shape0,
-    body_pose0,
-    scale0,
-    rotation0,
-    translation0,
-    max_iterations: int = 12,
-    fields=None,
-    tol: float | None = None,
+    cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12, fields=None, tol=None
 ) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 

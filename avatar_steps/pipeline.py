@@ -16,7 +16,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from avatar_steps import body, color, divide, fit, hull, mapping, posesearch, reference, silhouette, skeleton, slicing
+from avatar_steps import (
+    body,
+    color,
+    divide,
+    fit,
+    hull,
+    mapping,
+    pieces,
+    posesearch,
+    reference,
+    silhouette,
+    skeleton,
+    slicing,
+)
 from avatar_steps.dataset import Dataset, dataset_cameras, segment_params, segment_views, select_views, view_stubs
 from avatar_steps.errors import InputError
 from avatar_steps.export import JOINT_ORDER, SkinnedAvatar, hanim_parents, skin_weights
@@ -143,7 +156,7 @@ def slice_stage(occ, grid) -> Pose:
     """The main body's slices, their moments and tracks, and the re-sliced discontinuities
     (paper section 3.1), without the skeleton (``Pose.skeleton`` is None)."""
     t = time.perf_counter()
-    occ, phantoms = skeleton.main_body(occ, grid.voxel_size)
+    occ, phantoms = pieces.main_body(occ, grid.voxel_size)
     sl = slicing.track_blobs(slicing.slice_volume(occ, grid), grid.voxel_size)
     extra = slicing.reslice_discontinuities(occ, grid, sl)
     return Pose(sl, extra, None, phantoms, {"slice_moments": time.perf_counter() - t}, occ)

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from avatar_steps import body as body_mod
-from avatar_steps import fit, mapping
+from avatar_steps import facing, fit, mapping
 from avatar_steps.skeleton import LIMBS, Skeleton
 
 START_SHAPE = (0.5,) * 6  # the phenotype every hypothesis starts from
@@ -39,7 +39,6 @@ ARM_ALTERNATIVES = ("0", "70", "hips")  # then each arm on its own: at rest, lev
 HANDS_ON_HIPS_DEG = {"upperarm01": (0.0, 0.0, 20.0), "lowerarm01": (60.0, 0.0, -100.0)}
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
-FEET_TOLERANCE_PX = 2.0  # a foot vertex this far outside a silhouette counts as outside it
 SEARCH_TOL = 3e-2  # a fit of the search ends at a gain under 3 % (the fit method's own rule: 1 %)
 SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
 # Facings tried, degrees from a normal of the chest's axis: every eighth of a turn. A hull of 4
@@ -216,59 +215,26 @@ def arm_alternatives(h: Hypothesis) -> list:
     return out
 
 
-def feet_outside(vertices: np.ndarray, cameras, fields, tolerance_px: float = FEET_TOLERANCE_PX) -> float:
-    """The share of the body's foot vertices (world, (N, 3) of the model's mesh) that some view
-    sees more than ``tolerance_px`` outside its silhouette (``fields``: the views'
-    :func:`avatar_steps.mapping.silhouette_fields`), i.e. outside the visual hull.
-
-    The silhouettes of a body facing backwards, its left and right exchanged, differ from the
-    true ones mostly at the feet, which point forwards: at 4 views the robust cost can rank it
-    first, its feet cannot hide behind the heels of the true ones.
-    """
-    rig = body_mod.rig()
-    feet = np.isin(rig.parts, [body_mod.PARTS.index("l_foot"), body_mod.PARTS.index("r_foot")])
-    P = np.asarray(vertices, float)[feet]
-    out = np.zeros(len(P), bool)
-    for cam, (sd, _, _) in zip(cameras, fields):
-        uv = cam.project(P)[0]
-        u = np.clip(np.round(uv[:, 0]).astype(int), 0, sd.shape[1] - 1)
-        v = np.clip(np.round(uv[:, 1]).astype(int), 0, sd.shape[0] - 1)
-        out |= sd[v, u] > tolerance_px
-    return float(out.mean()) if len(P) else 0.0
-
-
-def fitted_yaw(joints: dict) -> float:
-    """The facing of a body's joints about +Y, degrees in [0, 360) (0 faces +Z, 90 faces +X)."""
-    left = np.asarray(joints["l_hip"], float) - np.asarray(joints["r_hip"], float)
-    fwd = np.cross(left, [0.0, 1.0, 0.0])
-    return float(np.degrees(np.arctan2(fwd[0], fwd[2])) % 360.0)
-
-
-def _angle(a: float, b: float) -> float:
-    """The angle between two facings, degrees in [0, 180]."""
-    return abs((a - b + 180.0) % 360.0 - 180.0)
-
-
 def finalists(ranked: list, facings: list) -> list:
     """The best hypothesis of each of the two leading facings. A hypothesis faces where its fit
     turned the body (the skeleton's start too), to the nearest of ``facings`` (yaws, degrees)."""
     best = {}
     for h in ranked:
-        y = fitted_yaw(h.result.joints)
-        best.setdefault(min(facings, key=lambda f: _angle(y, f)), h)
+        y = facing.fitted_yaw(h.result.joints)
+        best.setdefault(min(facings, key=lambda f: facing.angle(y, f)), h)
     return sorted(best.values(), key=lambda h: h.cost)[:2]
 
 
 def twin(h: Hypothesis, floor_y: float) -> Hypothesis:
     """A start facing the other way from ``h``'s fitted body: the reference aligned to its joints
-    with left and right exchanged (:func:`mirrored`), so that every joint stays where it is. At
+    with left and right exchanged (:func:`avatar_steps.facing.mirrored`), so that every joint stays where it is. At
     few views the two cast nearly the same silhouettes; only the feet and the profile tell them
     apart."""
     from avatar_steps import reference
 
     J = {k: np.asarray(v, float) for k, v in h.result.joints.items()}
     ref = reference.make_reference()
-    al = reference.align(ref, mirrored(J), float(J["head_top"][1] - floor_y))
+    al = reference.align(ref, facing.mirrored(J), float(J["head_top"][1] - floor_y))
     return Hypothesis(f"{h.name.split(',')[0]}, turned", _start(ref, al))
 
 
@@ -301,7 +267,7 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit on views at
     :data:`SEARCH_SCALE`; the best of the two leading facings (:func:`finalists`) and the
     leader's :func:`twin` are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
-    its feet outside the silhouettes (:func:`feet_outside`), wins. Raises ValueError when no hypothesis
+    its feet outside the silhouettes (:func:`avatar_steps.facing.feet_outside`), wins. Raises ValueError when no hypothesis
     gives a finite body (cameras that do not look at the hull).
     """
     from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
@@ -328,7 +294,7 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     def final(h):
         f = _fit(Hypothesis(h.name, _state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
         if f is not None:
-            h.final_cost, h.feet_outside = float(f.cost[-1]), feet_outside(f.vertices, cameras, fields)
+            h.final_cost, h.feet_outside = float(f.cost[-1]), facing.feet_outside(f.vertices, cameras, fields)
             finals.append((h.final_cost * (1.0 + h.feet_outside), h.name, f))
 
     for i, lead in enumerate(finalists(ranked, facings)):
@@ -407,20 +373,13 @@ def _start(ref, al) -> dict:
     }
 
 
-def mirrored(joints: dict) -> dict:
-    """The joints with left and right exchanged (``l_knee`` named ``r_knee`` and so on): the same
-    points read as a body facing the other way."""
-    swap = {"l_": "r_", "r_": "l_"}
-    return {(swap[k[:2]] + k[2:] if k[:2] in swap else k): v for k, v in joints.items()}
-
-
 def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
     """The geometric skeleton checked against the silhouettes.
 
     The reference aligned to it gives its mean silhouette IoU (``sk.agreement``). Above
     :data:`VERIFY_IOU`, its sides are confirmed: the body model posed by the skeleton and by its
     mirror image (left and right exchanged, so facing the other way) get a short fit each, and
-    the lower robust cost, raised by the share of the feet outside (:func:`feet_outside`), must
+    the lower robust cost, raised by the share of the feet outside (:func:`avatar_steps.facing.feet_outside`), must
     be the skeleton's (``sk.sides``). Under the IoU (a limb misread)
     or where the mirror fits better, the pose search runs with the aligned skeleton as one of its
     hypotheses; the lowest robust cost wins."""
@@ -436,11 +395,13 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
         fields = mapping.silhouette_fields(small_masks)
         fits = [
             _fit(Hypothesis(n, _start(ref, a)), small_cams, small_masks, fields, SIDE_ITERATIONS)
-            for n, a in (("as read", al), ("mirrored", reference.align(ref, mirrored(joints), sk.height)))
+            for n, a in (("as read", al), ("mirrored", reference.align(ref, facing.mirrored(joints), sk.height)))
         ]
         # The same rule as the search's final: the robust cost, raised by the feet outside.
         cost = [
-            float(f.cost[-1]) * (1.0 + feet_outside(f.vertices, small_cams, fields)) if f is not None else float("inf")
+            float(f.cost[-1]) * (1.0 + facing.feet_outside(f.vertices, small_cams, fields))
+            if f is not None
+            else float("inf")
             for f in fits
         ]
         sk.sides = {"as_read": cost[0], "mirrored": cost[1]}

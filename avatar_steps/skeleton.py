@@ -35,6 +35,7 @@ from avatar_steps import limbs
 from avatar_steps.errors import SkeletonError
 from avatar_steps.hull import Grid
 from avatar_steps.limbs import UP, at_height, find_legs, fit_line, path_index_after, smooth, split_point, walk
+from avatar_steps.pieces import check_one_body
 from avatar_steps.slicing import Slices
 
 # The reference skeleton: Anny's neutral body (shape 0.5), rest pose, as fractions of its
@@ -173,7 +174,7 @@ def _standing_body(occupancy: np.ndarray, grid: Grid):
     vs = grid.voxel_size
     if not occupancy.any():
         raise SkeletonError("hull", "a non-empty hull")
-    _check_one_body(occupancy, vs)
+    check_one_body(occupancy, vs)
     ys = np.nonzero(occupancy.any(axis=(0, 2)))[0]
     y_floor = grid.origin[1] + ys[0] * vs
     hull_top = grid.origin[1] + (ys[-1] + 1) * vs
@@ -343,73 +344,6 @@ def _fit_arms(occupancy, grid: Grid, sl: Slices, trunk: _Trunk, leg_blobs, centr
         joints[f"{side}_hand_tip"] = tip
         parts[f"{side}_arm"] = np.vstack([shoulder, rest[::-1][1:], tip])
     return joints, parts
-
-
-PHANTOM_FRACTION = 0.10
-
-
-def main_body(occupancy: np.ndarray, vs: float) -> tuple[np.ndarray, list]:
-    """The hull without its phantom volumes: detached parts under :data:`PHANTOM_FRACTION` of
-    the largest part's volume (with a few views, the silhouettes' cones also meet where no body
-    is). Returns the cleaned occupancy and the volumes (litres) removed."""
-    from scipy.ndimage import label
-
-    lab, n = label(occupancy, structure=np.ones((3, 3, 3), bool))
-    if n <= 1:
-        return occupancy, []
-    vol = np.bincount(lab.ravel())[1:] * vs**3
-    main = vol.max()
-    small = np.nonzero(vol < PHANTOM_FRACTION * main)[0]
-    keep = np.ones(n + 1, bool)
-    keep[0] = False
-    keep[small + 1] = False
-    return keep[lab], sorted((float(v * 1000) for v in vol[small]), reverse=True)
-
-
-STACKED_MARGIN_M = 0.05  # a piece over the body's footprint widened by this much is the same person
-STACKED_GAP_M = 0.3  # ... when it lies wholly above or below the body, at most this far from it
-
-
-def _check_one_body(occupancy: np.ndarray, vs: float) -> None:
-    """Refuse a hull made of several separate bodies (two people, a stray object).
-
-    A piece wholly above or below the largest one (a gap of at most :data:`STACKED_GAP_M`) and
-    over its footprint (seen from above, widened by :data:`STACKED_MARGIN_M`) is the same person
-    cut across by its silhouettes (a garment the colour of the background carves a band out of
-    the hull); any other piece is another body."""
-    from scipy.ndimage import binary_dilation, label
-
-    lab, n = label(occupancy, structure=np.ones((3, 3, 3), bool))
-    if n <= 1:
-        return
-    vol = np.bincount(lab.ravel())[1:] * vs**3
-    order = np.argsort(vol)[::-1]
-    parts = vol[order]
-    big = [i for i, v in zip(order[1:] + 1, parts[1:]) if v > max(0.02 * parts[0], 0.001)]
-    r = max(1, int(round(STACKED_MARGIN_M / vs)))
-    main = lab == order[0] + 1
-    footprint = binary_dilation(main.any(axis=1), np.ones((2 * r + 1, 2 * r + 1), bool))
-
-    def rows(piece):
-        y = np.nonzero(piece.any(axis=(0, 2)))[0]
-        return y[0], y[-1]
-
-    lo, hi = rows(main)
-
-    def stacked(piece) -> bool:
-        a, b = rows(piece)
-        gap = (lo - b - 1) if b < lo else (a - hi - 1) if a > hi else -1
-        return 0 <= gap * vs <= STACKED_GAP_M and bool((footprint & piece.any(axis=1)).any())
-
-    beside = [i for i in big if not stacked(lab == i)]
-    if beside:
-        others = np.sort(vol[np.array(big) - 1])[::-1]
-        raise SkeletonError(
-            "body",
-            f"one person (the hull has {1 + len(others)} separate parts of "
-            + ", ".join(f"{v * 1000:.1f}" for v in [parts[0], *others])
-            + " litres)",
-        )
 
 
 def _check_proportions(joints: dict, H: float, R: dict) -> None:

@@ -7,7 +7,7 @@ import pytest
 import yaml
 from conftest import REPO
 
-from avatar_steps import evaluate, hull, pipeline, posesearch, skeleton, synthetic
+from avatar_steps import evaluate, hull, pieces, pipeline, posesearch, skeleton, synthetic
 
 
 def _render(name, views=8):
@@ -50,7 +50,7 @@ def test_the_search_tells_left_from_right(wolf_views, wolf):
     cams, masks, _ = wolf_views
     truth = json.loads((wolf / "gt" / "joints.json").read_text())["joints"]
     h = hull.visual_hull(cams, masks, 128)
-    occ, _ = skeleton.main_body(h.occupancy, h.grid.voxel_size)
+    occ, _ = pieces.main_body(h.occupancy, h.grid.voxel_size)
     ps = posesearch.search_pose(cams, masks, occ, h.grid.origin, h.grid.voxel_size)
     assert _mpjpe(ps.joints, truth) <= 0.03
     assert evaluate.swapped_limbs(ps.joints, truth) == []
@@ -114,12 +114,12 @@ def test_a_body_facing_backwards_has_its_feet_outside():
     in 4 views 90 degrees apart, but its feet point backwards, out of the silhouettes."""
     from scipy.spatial.transform import Rotation
 
-    from avatar_steps import mapping
+    from avatar_steps import facing, mapping
 
     ds, cams, masks = _render("wolf", views=4)
     fields = mapping.silhouette_fields(masks)
     V = np.asarray(ds.body.vertices, float)
     c = (np.asarray(ds.body.joints["l_hip"]) + np.asarray(ds.body.joints["r_hip"])) / 2
     turned = (V - c) @ Rotation.from_euler("y", 180, degrees=True).as_matrix().T + c
-    right, wrong = posesearch.feet_outside(V, cams, fields), posesearch.feet_outside(turned, cams, fields)
+    right, wrong = facing.feet_outside(V, cams, fields), facing.feet_outside(turned, cams, fields)
     assert right <= 0.05 and wrong >= 0.3, (right, wrong)

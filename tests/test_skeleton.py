@@ -7,7 +7,7 @@ import pytest
 from conftest import POSES, REPO, run_cli
 from scipy import ndimage
 
-from avatar_steps import body, hull, skeleton, slicing
+from avatar_steps import body, hull, pieces, skeleton, slicing
 from avatar_steps.dataset import select_views
 from avatar_steps.io import write_hull
 
@@ -118,20 +118,20 @@ def test_a_hull_cut_across_is_one_person(wolf_hull):
     occ[:, cut : cut + 3] = False
     lab, n = ndimage.label(occ, structure=np.ones((3, 3, 3), bool))
     assert n >= 2
-    skeleton._check_one_body(occ, wolf_hull.grid.voxel_size)  # no refusal
+    pieces.check_one_body(occ, wolf_hull.grid.voxel_size)  # no refusal
     # The legs beside the upper body instead of under it (a grid widened along x): two bodies.
     legs, upper = occ.copy(), occ.copy()
     legs[:, cut:] = False
     upper[:, :cut] = False
     apart = np.concatenate([upper, np.zeros_like(occ[:8]), legs], axis=0)
     with pytest.raises(skeleton.SkeletonError, match="one person"):
-        skeleton._check_one_body(apart, wolf_hull.grid.voxel_size)
+        pieces.check_one_body(apart, wolf_hull.grid.voxel_size)
 
 
 def test_small_phantoms_are_dropped(wolf_hull):
     occ = wolf_hull.occupancy.copy()
     occ[-4:-1, 5:8, -4:-1] = True  # a 7 cm blob: a hull phantom, not a body
-    clean, removed = skeleton.main_body(occ, wolf_hull.grid.voxel_size)
+    clean, removed = pieces.main_body(occ, wolf_hull.grid.voxel_size)
     assert len(removed) == 1 and not clean[-4:-1, 5:8, -4:-1].any()
     assert clean.sum() == wolf_hull.occupancy.sum()
 
