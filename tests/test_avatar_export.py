@@ -132,3 +132,55 @@ def test_the_khronos_validator_passes_the_avatar(wolf_run):
     assert out.returncode == 0, out.stderr
     report = json.loads(out.stdout)
     assert report["errors"] == 0 and report["warnings"] == 0, report
+
+
+def test_the_viewers_lighter_glb_is_the_same_avatar(wolf_run, tmp_path):
+    """The report viewer's copy of avatar.glb (workflow/scripts/viewer_html.py): the same
+    positions and skin, weights within half a step of 1/255, a texture at most 1024 wide; the
+    Khronos validator passes it too (KHR_mesh_quantization) with 0 errors and 0 warnings."""
+    import importlib.util
+
+    import cv2
+    import pygltflib
+
+    from avatar_steps import export
+
+    spec = importlib.util.spec_from_file_location("viewer_html", REPO / "workflow" / "scripts" / "viewer_html.py")
+    viewer = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(viewer)
+    run, _ = wolf_run
+    glb = (run / "avatar.glb").read_bytes()
+    light = viewer.viewer_glb(glb)
+    assert len(light) < 0.5 * len(glb), (len(light), len(glb))
+    (tmp_path / "light.glb").write_bytes(light)
+    full, ibm, _ = export.read_glb(run / "avatar.glb")
+    gl = pygltflib.GLTF2.load_binary(str(tmp_path / "light.glb"))
+    blob = gl.binary_blob()
+
+    def view(i, dtype, width):
+        a = gl.accessors[i]
+        v = gl.bufferViews[a.bufferView]
+        return np.frombuffer(blob[v.byteOffset : v.byteOffset + v.byteLength], dtype).reshape(a.count, width)
+
+    at = gl.meshes[0].primitives[0].attributes
+    first = len(full.vertices)  # the atlas's first vertices are the avatar's own, in order
+    assert np.array_equal(view(at.POSITION, np.float32, 3)[:first], full.vertices.astype(np.float32))
+    w8 = view(at.WEIGHTS_0, np.uint8, 4).astype(int)
+    assert (w8.sum(1) == 255).all()
+    assert np.abs(w8[:first] / 255 - full.weights).max() <= 1.5 / 255
+    j8 = view(at.JOINTS_0, np.uint8, 4)
+    assert np.array_equal(j8[:first][w8[:first] > 0], full.joints[w8[:first] > 0])
+    image = gl.bufferViews[gl.images[0].bufferView]
+    tex = cv2.imdecode(np.frombuffer(blob[image.byteOffset : image.byteOffset + image.byteLength], np.uint8), 1)
+    assert gl.images[0].mimeType == "image/jpeg" and tex.shape[:2] == (1024, 1024)
+    if shutil.which("node") is None or not VALIDATOR.is_dir():
+        pytest.skip("node or the glTF Validator is missing (make setup installs it where npm is present)")
+    out = subprocess.run(
+        ["node", str(REPO / "workflow" / "node" / "validate_gltf.js"), str(tmp_path / "light.glb")],
+        env={**os.environ, "NODE_PATH": str(VALIDATOR.parent)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    report = json.loads(out.stdout)
+    assert report["errors"] == 0 and report["warnings"] == 0, report

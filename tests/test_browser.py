@@ -13,13 +13,15 @@ import numpy as np
 import pytest
 from conftest import REPO
 
-THREE = REPO / ".venv" / "node" / "node_modules" / "three"
+NODE = REPO / ".venv" / "node" / "node_modules"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 W, H, FOCAL = 300, 600, 560.0
 
 pytestmark = pytest.mark.skipif(
-    CHROMIUM is None or not (THREE / "build" / "three.core.js").is_file(),
-    reason="chromium or three.js is missing (make setup installs them where apt and npm are present)",
+    CHROMIUM is None
+    or not (NODE / "three" / "build" / "three.core.js").is_file()
+    or not (NODE / ".bin" / "esbuild").is_file(),
+    reason="chromium, three.js or esbuild is missing (make setup installs them where apt and npm are present)",
 )
 
 
@@ -127,9 +129,10 @@ HARNESS = """<!DOCTYPE html><html><head><title>harness</title><style>body{margin
 <script>
 const r = document.getElementById("r");
 const errors = [];
-let shown = false;
-// Once the report's app is up (a global binding of its scripts), show the first turntable as a
-// click on it in the Avatar category does, and listen to the report's errors.
+let shown = false, viewer = null;
+// Once the report's app is up (a global binding of its scripts), open the first 3D viewer as a
+// click on it in the Avatar category does, and listen to the report's errors and to what the
+// viewer, in its own frame (a data: URL, another origin), tells its parent.
 const poll = setInterval(() => {
   const w = r.contentWindow;
   let app, results;
@@ -138,19 +141,25 @@ const poll = setInterval(() => {
   shown = true;
   clearInterval(poll);
   w.addEventListener("error", (e) => errors.push(String(e.message)));
+  w.addEventListener("message", (e) => { if (e.data && e.data.title) viewer = e.data; });
   const ce = w.console.error;
   w.console.error = (...a) => { errors.push(a.join(" ")); ce(...a); };
-  const path = Object.keys(results).find((k) => k.endsWith("turntable.png"));
-  const viewers = Object.keys(results).filter((k) => k.endsWith("viewer.html")).length;
-  if (!viewers) errors.push("no viewer.html in the report");
-  app.setView({ content: "img", contentPath: results[path].data_uri, resultPath: path });
-  setTimeout(() => { document.title = errors.length ? "errors: " + errors.join("; ") : "shown: " + path; }, 1000);
+  const path = Object.keys(results).find((k) => k.endsWith("viewer.html"));
+  if (!path) { document.title = "errors: no viewer.html in the report"; return; }
+  app.setView({ content: "html", contentPath: results[path].data_uri, resultPath: path });
+  const done = setInterval(() => {
+    if (errors.length) document.title = "errors: " + errors.join("; ");
+    else if (viewer && viewer.title.startsWith("error")) document.title = "errors: " + viewer.title;
+    else if (viewer && viewer.yaw > 0) document.title = "shown: " + viewer.title + " yaw " + viewer.yaw.toFixed(1);
+    else return;
+    clearInterval(done);
+  }, 100);
 }, 100);
 </script></body></html>"""
 
 
 def report_shots(report, out, size=(1000, 800)):
-    """The report with its first turntable shown, screenshot twice, a second of virtual time apart."""
+    """The report with its first 3D viewer open: the page's DOM, and a screenshot."""
     import cv2
 
     page = out / "harness.html"
@@ -158,34 +167,30 @@ def report_shots(report, out, size=(1000, 800)):
     page.write_text(html)
     flags = ("--allow-file-access-from-files", f"--window-size={size[0]},{size[1]}")
     dom = chromium(page.as_uri(), *flags, "--enable-logging=stderr", "--v=0", "--dump-dom", budget_ms=20000)
-    shots = []
-    for ms in (20000, 21000):
-        p = out / f"report_{ms}.png"
-        chromium(page.as_uri(), *flags, f"--screenshot={p}", budget_ms=ms)
-        shots.append(cv2.imread(str(p)).astype(int))
-    return dom, shots
+    p = out / "report.png"
+    chromium(page.as_uri(), *flags, f"--screenshot={p}", budget_ms=20000)
+    return dom, cv2.imread(str(p)).astype(int)
 
 
-def check_report(report, dom, shots):
+def check_report(report, dom, shot):
     import base64
     import io
     import re
 
     from PIL import Image
 
-    assert "<title>shown: " in dom.stdout, dom.stdout[:500]
+    # The viewer inside the report drew the skin and turned it, with no error in either page.
+    assert "<title>shown: ready: 17 bones yaw " in dom.stdout, dom.stdout[:500]
     assert "Uncaught" not in dom.stderr, [ln for ln in dom.stderr.splitlines() if "Uncaught" in ln][:3]
-    # The turntable on the page: its background colour and the avatar on it.
+    # The viewer on the page: its background colour and the avatar on it.
     bg = np.array([0x2A, 0x24, 0x20])
-    pane = [np.abs(s - bg).max(axis=2) <= 3 for s in shots]
-    assert all(p.mean() > 0.05 for p in pane), [p.mean() for p in pane]
-    rows, cols = np.nonzero(pane[0])
+    pane = np.abs(shot - bg).max(axis=2) <= 3
+    assert pane.mean() > 0.05, pane.mean()
+    rows, cols = np.nonzero(pane)
     box = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
-    drawn = [np.abs(s[box] - bg).max(axis=2) > 30 for s in shots]
-    assert all(0.02 < d.mean() < 0.7 for d in drawn), [d.mean() for d in drawn]
-    # What it shows turns: the report's animated PNG, whose frames a quarter turn apart differ.
-    # (Headless Chromium's virtual time does not always advance an image's animation between
-    # two screenshots, so the frames are read from the report itself.)
+    drawn = np.abs(shot[box] - bg).max(axis=2) > 30
+    assert 0.01 < drawn.mean() < 0.7, drawn.mean()
+    # The report also holds the turntable, an animated PNG whose frames a quarter turn apart differ.
     uri = re.search(r"turntable\.png;base64,([A-Za-z0-9+/=]+)", report.read_text()).group(1)
     im = Image.open(io.BytesIO(base64.b64decode(uri)))
     assert im.n_frames >= 12
@@ -194,13 +199,11 @@ def check_report(report, dom, shots):
         im.seek(k)
         sil.append(np.abs(np.asarray(im.convert("RGB"), int) - bg[::-1]).max(axis=2) > 30)
     assert iou(sil[0], sil[1]) < 0.9, iou(sil[0], sil[1])
-    # The page shows one of those frames, at the image's size.
-    assert drawn[0].shape == sil[0].shape, (drawn[0].shape, sil[0].shape)
 
 
 def test_a_snakemake_report_shows_the_turning_avatar(avatar, tmp_path):
     """The report's path on a one-rule workflow (the report rule's two scripts): Snakemake's
-    report opened in Chromium holds the viewer and shows the turntable, turning, with no error."""
+    report opened in Chromium shows the viewer inline, turning the avatar, with no error."""
     out, _ = avatar
     wf = tmp_path / "wf"
     wf.mkdir()
@@ -219,6 +222,8 @@ def test_a_snakemake_report_shows_the_turning_avatar(avatar, tmp_path):
         r = subprocess.run(smk + extra, capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr[-2000:]
     check_report(wf / "report.html", *report_shots(wf / "report.html", tmp_path))
+    # Inline: the page fits Chromium's 2 MB data: URL.
+    assert len((wf / "viewer.html").read_bytes()) * 4 / 3 < 2 * 1024 * 1024
 
 
 REPORT = REPO / "results" / "report.html"
