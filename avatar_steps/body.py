@@ -125,26 +125,48 @@ def model():
 
 
 def identity_state(shapes):
-    """Blend coefficients (B, 624) and rest bone transforms (B, J, 4, 4), model frame, for shapes (B, 6)."""
+    """Blend coefficients (B, 624) and rest bone transforms (B, J, 4, 4), model frame, for shapes (B, 6).
+
+    The library's ``_prepare_identity_state`` with its two blends of the bone heads and tails as
+    matrix products (its einsum took half the time).
+    """
     from body_models.anny import _core as core  # pinned body-models==0.26.2
 
     m = model()
     a = m._assets
-    coeff, rest_skeleton = core._prepare_identity_state(
-        xp=m._runtime.xp,
-        template_bone_heads=a.template_bone_heads,
-        template_bone_tails=a.template_bone_tails,
-        bone_heads_blendshapes=a.bone_heads_blendshapes,
-        bone_tails_blendshapes=a.bone_tails_blendshapes,
-        bone_rolls_rotmat=a.bone_rolls_rotmat,
-        phenotype_mask=a.phenotype_mask,
-        anchors=a.anchors,
-        y_axis=a.y_axis,
-        degenerate_rotation=a.degenerate_rotation,
-        extrapolate_phenotypes=m.extrapolate_phenotypes,
-        shape=np.asarray(shapes, np.float64).reshape(-1, 6),
+    shapes = np.asarray(shapes, np.float64).reshape(-1, 6)
+    coeff = np.asarray(
+        core._phenotype_to_coeffs(
+            xp=m._runtime.xp,
+            phenotype_mask=a.phenotype_mask,
+            anchors=a.anchors,
+            extrapolate_phenotypes=m.extrapolate_phenotypes,
+            gender=shapes[:, 0],
+            age=shapes[:, 1],
+            muscle=shapes[:, 2],
+            weight=shapes[:, 3],
+            height=shapes[:, 4],
+            proportions=shapes[:, 5],
+        )
     )
-    return np.asarray(coeff), np.asarray(rest_skeleton)
+    dh, dt = _bone_blendshapes()
+    J = dh.shape[1] // 3
+    heads = np.asarray(a.template_bone_heads) + (coeff @ dh).reshape(-1, J, 3)
+    tails = np.asarray(a.template_bone_tails) + (coeff @ dt).reshape(-1, J, 3)
+    rest = core._skeleton_transforms_from_heads_tails(
+        m._runtime.xp, heads, tails, a.bone_rolls_rotmat, a.y_axis, a.degenerate_rotation
+    )
+    return coeff, np.asarray(rest)
+
+
+@lru_cache(maxsize=1)
+def _bone_blendshapes():
+    """The bone heads' and tails' shape targets, (S, 3J) each."""
+    a = model()._assets
+    return tuple(
+        np.ascontiguousarray(np.asarray(x).reshape(len(np.asarray(x)), -1))
+        for x in (a.bone_heads_blendshapes, a.bone_tails_blendshapes)
+    )
 
 
 def identity(shapes, vertex_indices=None) -> dict:

@@ -1,4 +1,4 @@
-"""Which way a standing body faces: its yaw, its feet against the silhouettes, its mirror.
+"""Which way a standing body faces: its hull's chest axis, its yaw, its feet against the silhouettes, its mirror.
 
 Joints are HAnim names to world points (metres, +Y up); yaws are degrees about +Y, 0 facing +Z
 and 90 facing +X.
@@ -11,6 +11,7 @@ import numpy as np
 from avatar_steps import body as body_mod
 
 FEET_TOLERANCE_PX = 2.0  # a foot vertex this far outside a silhouette counts as outside it
+CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
 
 
 def feet_outside(vertices: np.ndarray, cameras, fields, tolerance_px: float = FEET_TOLERANCE_PX) -> float:
@@ -51,3 +52,22 @@ def mirrored(joints: dict) -> dict:
     points read as a body facing the other way."""
     swap = {"l_": "r_", "r_": "l_"}
     return {(swap[k[:2]] + k[2:] if k[:2] in swap else k): v for k, v in joints.items()}
+
+
+def hull_frame(occupancy: np.ndarray, origin, voxel_size: float):
+    """(floor y, height, centre (x, z), left-right axis (2,) in x-z, axis ratio) of a standing hull.
+
+    The axis is the major principal axis of the hull's horizontal cross-section over the chest
+    band (:data:`CHEST_BAND`); the ratio is its semi-axes' (>= 1: near 1 the facing is ambiguous).
+    """
+    ijk = np.argwhere(occupancy)
+    X = np.asarray(origin, float) + (ijk + 0.5) * voxel_size
+    y0, y1 = float(X[:, 1].min() - 0.5 * voxel_size), float(X[:, 1].max() + 0.5 * voxel_size)
+    H = y1 - y0
+    band = X[(X[:, 1] > y0 + CHEST_BAND[0] * H) & (X[:, 1] < y0 + CHEST_BAND[1] * H)][:, [0, 2]]
+    if len(band) < 10:
+        band = X[:, [0, 2]]
+    c = band.mean(0)
+    w, v = np.linalg.eigh(np.cov((band - c).T))
+    ratio = float(np.sqrt(max(w[1], 1e-12) / max(w[0], 1e-12)))
+    return y0, H, c, v[:, 1], ratio

@@ -29,12 +29,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
 from avatar_steps import body as body_mod
 from avatar_steps.cameras import Camera
 from avatar_steps.freeform import refine_surface
+from avatar_steps.lsq import levenberg_marquardt
 from avatar_steps.mapping import sample_image, silhouette_fields
 from avatar_steps.skinning import FD_STEP, SkinnedPoints
 
@@ -60,7 +62,6 @@ FIT_BONES = (
 )
 SAMPLE_SPACING_M = 0.03  # one fitted vertex per 3 cm cell of the body: about 2000 points
 OUTLINE_STRIDE = 2  # every second outline pixel of each mask
-HUBER_PX = 2.0  # the robust loss turns linear beyond this many pixels
 POSE_PRIOR = 4.0  # pixels of residual per radian of limb rotation away from the start
 SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
 # Coarse to fine: (vertex spacing m, outline stride px, relative gain that ends the level), in
@@ -86,6 +87,14 @@ class FitResult:
     # The fitted body in the avatar's topology (the decimated reference's, or the full mesh)
     # before the free-form layer: set by :func:`fit_avatar`, None from :func:`fit_body` alone.
     body_vertices: np.ndarray | None = None
+
+
+@lru_cache(maxsize=4)
+def _template_sample(spacing: float) -> np.ndarray:
+    """:func:`sample_vertices` of the model's template mesh (the same whatever the start)."""
+    idx = sample_vertices(np.asarray(body_mod.model()._assets.template_vertices), spacing)
+    idx.setflags(write=False)
+    return idx
 
 
 def sample_vertices(vertices: np.ndarray, spacing: float = SAMPLE_SPACING_M) -> np.ndarray:
@@ -114,6 +123,11 @@ def outline_samples(mask: np.ndarray, field, stride: int = OUTLINE_STRIDE):
     return pts[ok], n[ok] / norm[ok]
 
 
+def _rows(a: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Each row of a (N, A) times its matrix of M (N, A, B): (N, B)."""
+    return (a[:, None, :] @ M)[:, 0]
+
+
 def _projection_jacobian(cam: Camera, X: np.ndarray):
     """uv (N, 2) and d uv / d X (N, 2, 3) of a pinhole camera (distortion ignored in the derivative)."""
     xc = cam.to_camera(X)
@@ -128,12 +142,44 @@ def _projection_jacobian(cam: Camera, X: np.ndarray):
     return uv, J @ cam.R
 
 
+def _skinned_points(idx: np.ndarray, bones: tuple, rows: tuple) -> SkinnedPoints:
+    """The model at the sampled vertices (kept for the last few samples: the search fits many bodies)."""
+    key = (idx.tobytes(), bones, rows)
+    if key not in _POINTS:
+        while len(_POINTS) >= 4:
+            _POINTS.pop(next(iter(_POINTS)))
+        _POINTS[key] = SkinnedPoints(idx, list(bones), list(rows))
+    return _POINTS[key]
+
+
+_POINTS: dict = {}
+_TERMS: dict = {}  # id(fields) -> (fields, outside distances, outlines by stride): the last two sets of views
+
+
+def _view_terms(fields):
+    """Per view, the outside distance and its gradient, and a cache of outline samples by stride:
+    made once for a set of views, which the pose search fits many times."""
+    import cv2
+
+    hit = _TERMS.get(id(fields))
+    if hit is not None and hit[0] is fields:
+        return hit[1], hit[2]
+    d = []
+    for fld in fields:
+        d_out = np.maximum(fld[0], 0.0).astype(np.float32)
+        gx = cv2.Sobel(d_out, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
+        gy = cv2.Sobel(d_out, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
+        d.append((d_out, gx, gy))
+    while len(_TERMS) >= 2:
+        _TERMS.pop(next(iter(_TERMS)))
+    _TERMS[id(fields)] = (fields, d, {})
+    return d, _TERMS[id(fields)][2]
+
+
 class _Problem:
     """Residuals and Jacobian of the silhouette fit for one set of views."""
 
     def __init__(self, cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, idx):
-        import cv2
-
         self.m = body_mod.model()
         names = list(self.m.joint_names)
         pose_joints = self.m.pose_joint_indices["body_pose"]
@@ -144,13 +190,7 @@ class _Problem:
         self.pose0 = np.asarray(body_pose0, float).reshape(-1, 3)
         self.A = scale0 * np.asarray(rotation0, float) @ body_mod.MODEL_TO_WORLD  # model -> world linear part
         self.t0 = np.asarray(translation0, float)
-        self.d_out = []
-        for fld in fields:
-            d_out = np.maximum(fld[0], 0.0).astype(np.float32)
-            gx = cv2.Sobel(d_out, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
-            gy = cv2.Sobel(d_out, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
-            self.d_out.append((d_out, gx, gy))
-        self._outlines = {}
+        self.d_out, self._outlines = _view_terms(fields)
         self.masks, self.fields_ = masks, fields
         self.n_pose = 3 * len(FIT_BONES)
         self.set_level(idx, OUTLINE_STRIDE)
@@ -158,8 +198,11 @@ class _Problem:
 
     def set_level(self, idx: np.ndarray, stride: int) -> None:
         """Fit at these model vertices and every ``stride``-th outline pixel (coarse to fine)."""
+        if getattr(self, "idx", None) is idx and stride in self._outlines:
+            self.outlines = self._outlines[stride]
+            return
         self.idx = idx
-        self.body = SkinnedPoints(idx, [self.pose_joint(r) for r in self.pose_rows], self.pose_rows)
+        self.body = _skinned_points(idx, tuple(self.pose_joint(r) for r in self.pose_rows), tuple(self.pose_rows))
         if stride not in self._outlines:
             self._outlines[stride] = [outline_samples(mk, f, stride) for mk, f in zip(self.masks, self.fields_)]
         self.outlines = self._outlines[stride]
@@ -208,7 +251,7 @@ class _Problem:
         V = self.place(W0, x[-7:])
         s, R, _ = self.similarity(x[-7:])
         J = np.zeros((len(V), 3, P))
-        J[:, :, :k] = np.einsum("ij,njp->nip", s * R @ self.A, np.concatenate([dshape, dpose], axis=2))
+        J[:, :, :k] = (s * R @ self.A) @ np.concatenate([dshape, dpose], axis=2)
         # The global correction, by finite differences of the cheap placement.
         for c in range(7):
             g = x[-7:].copy()
@@ -242,12 +285,12 @@ class _Problem:
             # Body outside the mask: the outside distance at every projected vertex.
             res.append(d[keep])
             if J is not None:
-                jac.append(np.einsum("nb,nbp->np", np.einsum("na,nab->nb", gvec[keep], Jp[keep]), J[keep]))
+                jac.append(_rows(_rows(gvec[keep], Jp[keep]), J[keep]))
             # Mask not covered: each outline pixel to its nearest projected vertex, along the normal.
             if j is not None:
-                res.append(np.einsum("ka,ka->k", uv[j] - q, n))
+                res.append(((uv[j] - q) * n).sum(axis=1))
                 if J is not None:
-                    jac.append(np.einsum("kb,kbp->kp", np.einsum("ka,kab->kb", n, Jp[j]), J[j]))
+                    jac.append(_rows(_rows(n, Jp[j]), J[j]))
         r = np.concatenate(res)
         return (r, np.concatenate(jac)) if J is not None else r
 
@@ -280,11 +323,9 @@ def fit_body(
     fields : the masks' :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
     tol : the relative gain that ends every level, instead of :data:`LEVELS`' own.
     """
-    m = body_mod.model()
-    # Sampled on the template mesh: the same vertices whatever the start.
-    template = np.asarray(m._assets.template_vertices)
     fields = silhouette_fields(masks) if fields is None else fields
-    levels = [(sample_vertices(template, sp), stride, t if tol is None else tol) for sp, stride, t in LEVELS]
+    # Sampled on the template mesh: the same vertices whatever the start.
+    levels = [(_template_sample(sp), stride, t if tol is None else tol) for sp, stride, t in LEVELS]
     prob = _Problem(cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, levels[-1][0])
 
     last = {}  # the samples of the last residuals: a Jacobian at an accepted step reuses them
@@ -345,56 +386,6 @@ def _bounds(n: int):
     lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
     lo[:6], hi[:6] = 0.0, 1.0  # the phenotype's range
     return lo, hi
-
-
-def levenberg_marquardt(
-    evaluate, x0, lower, upper, max_iterations: int = 12, huber: float = HUBER_PX, tol: float = 1e-4
-):
-    """Robust (Huber, iteratively reweighted) Levenberg-Marquardt within bounds.
-
-    ``evaluate(x, want_jac) -> (r, J or None)``. Each iteration solves the damped,
-    reweighted normal equations (P x P, SciPy's Cholesky), so its cost is that of one
-    Jacobian and one or two residual evaluations, whatever the number of residuals.
-    Returns (x, residual evaluations, robust cost after every accepted step).
-    """
-    from scipy.linalg import cho_factor, cho_solve
-
-    x = np.clip(np.asarray(x0, float), lower, upper)
-    r, J = evaluate(x, True)
-    cost = 0.5 * float(np.sum(_huber(r, huber)))
-    costs, evaluations, lam = [cost], 1, 1e-3
-    for it in range(max_iterations):
-        a = np.abs(r)
-        w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
-        A = J.T @ (w[:, None] * J)
-        g = J.T @ (w * r)
-        d = np.maximum(np.diag(A), 1e-9)
-        accepted = False
-        while lam < 1e8:
-            dx = -cho_solve(cho_factor(A + lam * np.diag(d)), g)
-            xn = np.clip(x + dx, lower, upper)
-            rn, _ = evaluate(xn, False)
-            evaluations += 1
-            cn = 0.5 * float(np.sum(_huber(rn, huber)))
-            if cn < cost:
-                accepted = True
-                break
-            lam *= 5.0
-        if not accepted:
-            break
-        gain = (cost - cn) / cost
-        x, cost, lam = xn, cn, max(lam / 3.0, 1e-7)
-        costs.append(cost)
-        if gain < tol or it == max_iterations - 1:
-            break
-        r, J = evaluate(x, True)
-        evaluations += 1
-    return x, evaluations, costs
-
-
-def _huber(r: np.ndarray, k: float = HUBER_PX) -> np.ndarray:
-    a = np.abs(r) / k
-    return k * k * np.where(a <= 1, a * a, 2 * a - 1)
 
 
 def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iterations: int = 12, freeform: int = 3):

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -45,7 +46,6 @@ SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
 # views has cross-sections shaped by the cameras more than by the chest (calibration member 6:
 # its axis 43 degrees off), and a fit started further than 45 degrees off stays there.
 TURNS = tuple(float(a) for a in range(0, 360, 45))
-CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
 # The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
 # transforms and outlines cost a quarter); the winner is fitted on at full size.
 SEARCH_SCALE = 0.5
@@ -91,31 +91,29 @@ class PoseSearch:
         }
 
 
-def hull_frame(occupancy: np.ndarray, origin, voxel_size: float):
-    """(floor y, height, centre (x, z), left-right axis (2,) in x-z, axis ratio) of a standing hull.
+@lru_cache(maxsize=8)
+def _start_body(arms_deg: float):
+    """The body at :data:`START_SHAPE` with both arms ``arms_deg`` out (the same for every search)."""
+    rot = {"upperarm01.L": (0.0, 0.0, -arms_deg), "upperarm01.R": (0.0, 0.0, arms_deg)} if arms_deg else None
+    return body_mod.pose_body(START_SHAPE, rotations_deg=rot)
 
-    The axis is the major principal axis of the hull's horizontal cross-section over the chest
-    band (:data:`CHEST_BAND`); the ratio is its semi-axes' (>= 1: near 1 the facing is ambiguous).
-    """
-    ijk = np.argwhere(occupancy)
-    X = np.asarray(origin, float) + (ijk + 0.5) * voxel_size
-    y0, y1 = float(X[:, 1].min() - 0.5 * voxel_size), float(X[:, 1].max() + 0.5 * voxel_size)
-    H = y1 - y0
-    band = X[(X[:, 1] > y0 + CHEST_BAND[0] * H) & (X[:, 1] < y0 + CHEST_BAND[1] * H)][:, [0, 2]]
-    if len(band) < 10:
-        band = X[:, [0, 2]]
-    c = band.mean(0)
-    w, v = np.linalg.eigh(np.cov((band - c).T))
-    ratio = float(np.sqrt(max(w[1], 1e-12) / max(w[0], 1e-12)))
-    return y0, H, c, v[:, 1], ratio
+
+@lru_cache(maxsize=16)
+def _alternative_pose(kind: str, sides: str) -> np.ndarray:
+    """The model's body pose with ``sides``' arms at :data:`ARM_ALTERNATIVES` ``kind`` (read-only)."""
+    rot = {}
+    for side in sides:
+        rot.update(_arm_rotations(kind, side))
+    pose = np.array(body_mod.pose_body(START_SHAPE, rotations_deg=rot or None).params["body_pose"][0], float)
+    pose.setflags(write=False)
+    return pose
 
 
 def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_deg: float) -> dict:
     """The body model at :data:`START_SHAPE`, arms ``arms_deg`` out, turned to face ``yaw_deg``
     (about +Y, 0 facing +Z), scaled to ``height`` and stood on the floor with its hips above
     ``centre_xz``: the fit's start (``aligned.json``'s fields)."""
-    rot = {"upperarm01.L": (0.0, 0.0, -arms_deg), "upperarm01.R": (0.0, 0.0, arms_deg)} if arms_deg else None
-    posed = body_mod.pose_body(START_SHAPE, rotations_deg=rot)
+    posed = _start_body(float(arms_deg))
     J = body_mod.hanim_joints(posed.transforms, posed.vertices)
     scale = height / float(J["head_top"][1] - posed.vertices[:, 1].min())
     R = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()
@@ -124,7 +122,7 @@ def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_d
     t = np.array([centre_xz[0], floor_y, centre_xz[1]]) - scale * (R @ root)
     return {
         "shape": list(START_SHAPE),
-        "body_pose": posed.params["body_pose"][0],
+        "body_pose": np.array(posed.params["body_pose"][0], float),  # a copy: the body is shared
         "scale": scale,
         "rotation": R,
         "translation": t,
@@ -134,7 +132,7 @@ def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_d
 def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | None = None) -> list:
     """The search's starts (:class:`Hypothesis`): ``start`` (the geometric skeleton's aligned
     reference, when there is one) first, then facings from the hull's chest axis by arm poses."""
-    y0, H, c, axis, _ = hull_frame(occupancy, origin, voxel_size)
+    y0, H, c, axis, _ = facing.hull_frame(occupancy, origin, voxel_size)
     # Facing cross(left, up) = (-az, 0, ax) for the left-right axis (ax, az); its yaw about +Y
     # (0 faces +Z, 90 faces +X). Which way along the axis is left is what the search finds.
     base = float(np.degrees(np.arctan2(-axis[1], axis[0])))
@@ -200,10 +198,7 @@ def arm_alternatives(h: Hypothesis) -> list:
     out = []
     for kind in ARM_ALTERNATIVES:
         for sides in ("L", "R", "LR") if kind == "hips" else ("L", "R"):
-            rot = {}
-            for side in sides:
-                rot.update(_arm_rotations(kind, side))
-            pose = body_mod.pose_body(START_SHAPE, rotations_deg=rot or None).params["body_pose"][0]
+            pose = _alternative_pose(kind, sides)
             st = _state(h.result)
             bp = np.array(st["body_pose"], float)
             for side in sides:
@@ -308,7 +303,7 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         h = min(group, key=lambda g: g.cost)
         final(h)
         if i == 0:
-            tw = twin(h, hull_frame(occupancy, origin, voxel_size)[0])
+            tw = twin(h, facing.hull_frame(occupancy, origin, voxel_size)[0])
             res = _fit(tw, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
             tried.append(tw)
             if res is not None:
@@ -325,7 +320,7 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     fwd = np.cross(left, [0.0, 1.0, 0.0])
     fwd[1] = 0.0
     fwd /= max(np.linalg.norm(fwd), 1e-12)
-    y0 = hull_frame(occupancy, origin, voxel_size)[0]
+    y0 = facing.hull_frame(occupancy, origin, voxel_size)[0]
     return PoseSearch(
         {k: np.asarray(v, float) for k, v in J.items()},
         fwd,

@@ -64,6 +64,7 @@ class SkinnedPoints:
         self.w_below = self.jw[:, :, None] * below[self.ji]  # (n, k, nb)
         self.s_below = self.w_below.sum(axis=1)  # (n, nb)
         self.bones, self.rows = list(bones), list(rows)
+        self.W = body_mod._dense_weights(key)  # (n, J)
 
     def forward(self, shape: np.ndarray, pose: np.ndarray, derivatives: bool = False):
         """Vertices (n, 3); with ``derivatives`` also d v / d shape (n, 3, 6) and
@@ -82,25 +83,28 @@ class SkinnedPoints:
             p["hand_pose"],
             identity={"rest_skeleton_transforms": rest_skeleton},
         )
-        G = np.asarray(tf["skinning_transforms"])[:, :, :3, :][:, self.ji]  # (B, n, k, 3, 4)
-        blend = np.einsum("nk,bnkij->bnij", self.jw, G)  # (B, n, 3, 4)
+        T = np.asarray(tf["skinning_transforms"])[:, :, :3, :]  # (B, J, 3, 4)
+        nj = T.shape[1]
+        # The blends of all B skeletons as one product of the dense weights (n, J).
+        blend = (self.W @ T.transpose(1, 0, 2, 3).reshape(nj, B * 12)).reshape(-1, B, 3, 4).transpose(1, 0, 2, 3)
         n = len(self.ji)
         x = (self.template + (coeff[0].astype(np.float32) @ self.targets).reshape(n, 3)).astype(np.float64)
-        v = blend[0, :, :, 3] + np.einsum("nab,nb->na", blend[0, :, :, :3], x)
+        v = blend[0, :, :, 3] + (blend[0, :, :, :3] @ x[:, :, None])[..., 0]
         if not derivatives:
             return v
         dcoeff = ((coeff[1:] - coeff[0]) / h[:, None]).astype(np.float32)
         dx = (dcoeff @ self.targets).reshape(6, n, 3).astype(np.float64)
         dblend = (blend[1:] - blend[:1]) / h[:, None, None, None]  # (6, n, 3, 4)
-        dshape = np.einsum("nab,knb->nak", blend[0, :, :, :3], dx)
-        dshape += dblend[..., 3].transpose(1, 2, 0) + np.einsum("knab,nb->nak", dblend[..., :3], x)
+        dshape = (blend[0, None, :, :, :3] @ dx[..., None])[..., 0]  # (6, n, 3)
+        dshape += dblend[..., 3] + (dblend[..., :3] @ x[None, :, :, None])[..., 0]
+        dshape = dshape.transpose(1, 2, 0)
         # Pose: each vertex's point skinned by each of its bones, summed over those below b.
-        gx = G[0, ..., 3] + np.einsum("nkab,nb->nka", G[0, ..., :3], x)  # (n, k, 3)
-        below = np.einsum("nkb,nka->nba", self.w_below, gx)  # (n, nb, 3)
+        G = T[0][self.ji]  # (n, k, 3, 4)
+        gx = G[..., 3] + (G[..., :3] @ x[:, None, :, None])[..., 0]  # (n, k, 3)
+        below = self.w_below.transpose(0, 2, 1) @ gx  # (n, nb, 3)
         S = np.asarray(tf["skeleton_transforms"])[0]
-        dpose = np.zeros((n, 3, 3 * len(self.bones)))
-        for b, (j, row) in enumerate(zip(self.bones, self.rows)):
-            axes = S[j, :3, :3] @ right_jacobian(pose[row])  # (3, 3): column c the axis of dtheta_c
-            u = below[:, b] - self.s_below[:, b, None] * S[j, :3, 3]
-            dpose[:, :, 3 * b : 3 * b + 3] = -skew(u) @ axes  # a x u = -[u]x a
-        return v, dshape, dpose
+        axes = np.stack([S[j, :3, :3] @ right_jacobian(pose[row]) for j, row in zip(self.bones, self.rows)])
+        u = below - self.s_below[:, :, None] * S[self.bones, :3, 3][None]  # (n, nb, 3)
+        # d v / d theta_bc = a_c x u: axes (nb, 3, 3), column c the axis a_c.
+        dpose = np.cross(axes.transpose(0, 2, 1)[None], u[:, :, None, :])  # (n, nb, 3 c, 3)
+        return v, dshape, dpose.transpose(0, 3, 1, 2).reshape(n, 3, -1)

@@ -8,6 +8,7 @@ import yaml
 from conftest import REPO
 
 from avatar_steps import evaluate, hull, pieces, pipeline, posesearch, skeleton, synthetic
+from avatar_steps import facing as facing_mod
 
 
 def _render(name, views=8):
@@ -90,7 +91,7 @@ def test_hypotheses_face_across_the_chest():
     """A hull whose chest is wide along X gets facings along +Z and -Z, and every 45 degrees between."""
     occ = np.zeros((40, 90, 20), bool)
     occ[5:35, :, 4:16] = True  # 30 voxels wide in x, 12 deep in z
-    y0, H, c, axis, ratio = posesearch.hull_frame(occ, (0.0, 0.0, 0.0), 0.02)
+    y0, H, c, axis, ratio = facing_mod.hull_frame(occ, (0.0, 0.0, 0.0), 0.02)
     assert abs(abs(axis[0]) - 1) < 1e-6 and ratio > 2 and abs(H - 1.8) < 1e-9 and y0 == 0
     names = [h.name for h in posesearch.hypotheses(occ, (0.0, 0.0, 0.0), 0.02)]
     yaws = sorted({int(n.split(",")[0].split()[1]) for n in names})
