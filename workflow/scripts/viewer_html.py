@@ -5,7 +5,7 @@
 three.js (0.187.0) and its GLTFLoader are bundled and minified with esbuild, both from
 ``.venv/node`` (``make setup``, pinned in workflow/node/package.json). The page carries that
 bundle and a lighter copy of the glb (see ``viewer_glb``), each gzipped and base64-encoded, and
-unpacks them with the browser's own ``DecompressionStream``: about 1 MB in all, so that it
+unpacks them with fflate's gunzip (three.js's copy, 5 kB): about 1.2 MB in all, so that it
 works offline, from a cluster's file system and inside Snakemake's report, whose embedded pages
 Chromium caps at 2 MB of ``data:`` URL. The avatar turns about its vertical axis (drag to turn
 it by hand); a slider bends the left elbow. The page's title says ``ready: N bones`` once drawn,
@@ -157,9 +157,8 @@ def viewer_glb(glb: bytes, texture_size: int = TEXTURE_SIZE) -> bytes:
 
     The texture is scaled to at most ``texture_size`` and stored as JPEG; normals (int8),
     texture coordinates (uint16), joint indices (uint8, 0 where their weight rounds to 0) and
-    weights (uint8, summing to 255)
-    are quantized as glTF's KHR_mesh_quantization and core rules allow; indices are uint16
-    where the vertices fit. Positions and the skin stay float, so the shape and the bending
+    weights (uint8, summing to 255) are quantized as glTF's KHR_mesh_quantization and core
+    rules allow; indices are uint16 where the vertices fit. Positions and the skin stay float, so the shape and the bending
     are the glb's.
     """
     import cv2
