@@ -25,20 +25,43 @@ CLOTHED = ["clothed_tshirt", "clothed_jacket", "clothed_skirt", "clothed_dress",
 # reference machine (Mesa llvmpipe): wolf by the code before garments existed (a33d2b8), the
 # population's member 2 (unclothed) since the population's draws were widened.
 UNCLOTHED_DIGESTS = {
-    ("wolf", None): "6f0d23f40e47c7fe39b697bbac7069fa25e388ad281ff9322b632af6949d0523",
-    ("population", 2): "b8013de833dffbce1380fd5e825b3ca998c88d10c6c9e527584eb8bfc24663ca",
+    ("wolf", None): "4b81a9ae04a46b70a923c82fb3e1525e2fb694c774e5008995cdb701293948b4",
+    ("population", 2): "ede53f7173dc4c3204754f6e586529ce4c28d1fa4e0439f8518bfc5fecd590ba",
 }
 
 
 def folder_digest(folder: Path, raster: bool = True) -> str:
-    """One digest of a folder's files; without ``raster``, of those the rasteriser does not make
-    (the images and masks change in their last bits with the machine's Mesa)."""
+    """One digest of a folder's files, byte for byte; without ``raster``, of the files the
+    rasteriser does not make (the images and masks change in their last bits with the machine's
+    Mesa), their numbers rounded to the nanometre (the body model's arithmetic may move a
+    vertex by a unit in the last place)."""
     lines = (
-        f"{p.relative_to(folder).as_posix()} {hashlib.sha256(p.read_bytes()).hexdigest()}\n"
+        f"{p.relative_to(folder).as_posix()} {hashlib.sha256(_content(p, rounded=not raster)).hexdigest()}\n"
         for p in sorted(folder.rglob("*"))
         if p.is_file() and (raster or p.suffix not in (".png", ".jpg"))
     )
     return hashlib.sha256("".join(lines).encode()).hexdigest()
+
+
+def _content(p: Path, rounded: bool) -> bytes:
+    if rounded and p.suffix == ".ply":
+        m = trimesh.load(p, process=False)
+        parts = [np.round(m.vertices, 9) + 0.0, np.asarray(m.faces)]  # + 0.0: no negative zeros
+        colors = getattr(m.visual, "vertex_colors", None)
+        return b"".join(np.ascontiguousarray(a).tobytes() for a in parts + ([colors] if colors is not None else []))
+    if rounded and p.suffix == ".json":
+        return json.dumps(_rounded(json.loads(p.read_text())), sort_keys=True).encode()
+    return p.read_bytes()
+
+
+def _rounded(x):
+    if isinstance(x, float):
+        return round(x, 9) + 0.0
+    if isinstance(x, list):
+        return [_rounded(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _rounded(v) for k, v in x.items()}
+    return x
 
 
 def render(name: str, out: Path, member=None):
