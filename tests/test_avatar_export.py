@@ -117,20 +117,25 @@ def test_animate_command(wolf_run, tmp_path):
 VALIDATOR = REPO / ".venv" / "node" / "node_modules" / "gltf-validator"
 
 
-def test_the_khronos_validator_passes_the_avatar(wolf_run):
-    """The real client: the Khronos glTF Validator (npm, installed by make setup) on avatar.glb."""
+def validator_report(glb) -> dict:
+    """The Khronos glTF Validator's counts on ``glb`` (skips where node or the validator is missing)."""
     if shutil.which("node") is None or not VALIDATOR.is_dir():
         pytest.skip("node or the glTF Validator is missing (make setup installs it where npm is present)")
-    run, _ = wolf_run
     out = subprocess.run(
-        ["node", str(REPO / "workflow" / "node" / "validate_gltf.js"), str(run / "avatar.glb")],
+        ["node", str(REPO / "workflow" / "node" / "validate_gltf.js"), str(glb)],
         env={**os.environ, "NODE_PATH": str(VALIDATOR.parent)},
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert out.returncode == 0, out.stderr
-    report = json.loads(out.stdout)
+    return json.loads(out.stdout)
+
+
+def test_the_khronos_validator_passes_the_avatar(wolf_run):
+    """The real client: the Khronos glTF Validator (npm, installed by make setup) on avatar.glb."""
+    run, _ = wolf_run
+    report = validator_report(run / "avatar.glb")
     assert report["errors"] == 0 and report["warnings"] == 0, report
 
 
@@ -173,14 +178,5 @@ def test_the_viewers_lighter_glb_is_the_same_avatar(wolf_run, tmp_path):
     image = gl.bufferViews[gl.images[0].bufferView]
     tex = cv2.imdecode(np.frombuffer(blob[image.byteOffset : image.byteOffset + image.byteLength], np.uint8), 1)
     assert gl.images[0].mimeType == "image/jpeg" and tex.shape[:2] == (1024, 1024)
-    if shutil.which("node") is None or not VALIDATOR.is_dir():
-        pytest.skip("node or the glTF Validator is missing (make setup installs it where npm is present)")
-    out = subprocess.run(
-        ["node", str(REPO / "workflow" / "node" / "validate_gltf.js"), str(tmp_path / "light.glb")],
-        env={**os.environ, "NODE_PATH": str(VALIDATOR.parent)},
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    report = json.loads(out.stdout)
+    report = validator_report(tmp_path / "light.glb")
     assert report["errors"] == 0 and report["warnings"] == 0, report
