@@ -128,18 +128,16 @@ def _rows(a: np.ndarray, M: np.ndarray) -> np.ndarray:
     return (a[:, None, :] @ M)[:, 0]
 
 
-def _projection_jacobian(cam: Camera, X: np.ndarray):
-    """uv (N, 2) and d uv / d X (N, 2, 3) of a pinhole camera (distortion ignored in the derivative)."""
-    xc = cam.to_camera(X)
+def _projection_jacobian(cam: Camera, xc: np.ndarray) -> np.ndarray:
+    """d uv / d X (N, 2, 3) of a pinhole camera at camera-frame points xc (N, 3) (distortion
+    ignored in the derivative), as two rows of R scaled per point (no batched product)."""
     z = xc[:, 2]
     fx, fy = cam.K[0, 0], cam.K[1, 1]
-    J = np.zeros((len(X), 2, 3))
-    J[:, 0, 0] = fx / z
-    J[:, 0, 2] = -fx * xc[:, 0] / z**2
-    J[:, 1, 1] = fy / z
-    J[:, 1, 2] = -fy * xc[:, 1] / z**2
-    uv, _ = cam.project(X)
-    return uv, J @ cam.R
+    R = cam.R
+    J = np.empty((len(xc), 2, 3))
+    J[:, 0] = (fx / z)[:, None] * R[0] - (fx * xc[:, 0] / z**2)[:, None] * R[2]
+    J[:, 1] = (fy / z)[:, None] * R[1] - (fy * xc[:, 1] / z**2)[:, None] * R[2]
+    return J
 
 
 def _skinned_points(idx: np.ndarray, bones: tuple, rows: tuple) -> SkinnedPoints:
@@ -169,7 +167,7 @@ def _view_terms(fields):
         d_out = np.maximum(fld[0], 0.0).astype(np.float32)
         gx = cv2.Sobel(d_out, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
         gy = cv2.Sobel(d_out, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
-        d.append((d_out, gx, gy))
+        d.append(np.ascontiguousarray(np.dstack([d_out, gx, gy])))  # one remap samples all three
     while len(_TERMS) >= 2:
         _TERMS.pop(next(iter(_TERMS)))
     _TERMS[id(fields)] = (fields, d, {})
@@ -267,12 +265,15 @@ class _Problem:
         from scipy.spatial import cKDTree
 
         out = []
-        for cam, (d_out, gx, gy), (q, _) in zip(self.cams, self.d_out, self.outlines):
+        for cam, terms, (q, _) in zip(self.cams, self.d_out, self.outlines):
+            xc = cam.to_camera(V)
             uv, _ = cam.project(V)
-            d = sample_image(d_out, uv)
-            gvec = np.stack([sample_image(gx, uv), sample_image(gy, uv)], axis=1)
+            dg = sample_image(terms, uv)  # (n, 3): the outside distance and its gradient
+            d, gvec = dg[:, 0], dg[:, 1:]
             keep = (d > 0) | (gvec != 0).any(axis=1) | every
-            out.append((uv, d, gvec, keep, cKDTree(uv).query(q)[1] if len(q) else None))
+            # An unbalanced tree builds faster and finds the same nearest vertices.
+            near = cKDTree(uv, balanced_tree=False, compact_nodes=False).query(q)[1] if len(q) else None
+            out.append((uv, xc, d, gvec, keep, near))
         return out
 
     def residuals(self, V: np.ndarray, J: np.ndarray | None = None, samples=None, every: bool = False):
@@ -280,17 +281,16 @@ class _Problem:
         at these vertices when the caller has them."""
         res, jac = [], []
         samples = self.sample(V, every) if samples is None else samples
-        for cam, (q, n), (uv, d, gvec, keep, j) in zip(self.cams, self.outlines, samples):
-            Jp = _projection_jacobian(cam, V)[1] if J is not None else None
+        for cam, (q, n), (uv, xc, d, gvec, keep, j) in zip(self.cams, self.outlines, samples):
             # Body outside the mask: the outside distance at every projected vertex.
             res.append(d[keep])
             if J is not None:
-                jac.append(_rows(_rows(gvec[keep], Jp[keep]), J[keep]))
+                jac.append(_rows(_rows(gvec[keep], _projection_jacobian(cam, xc[keep])), J[keep]))
             # Mask not covered: each outline pixel to its nearest projected vertex, along the normal.
             if j is not None:
                 res.append(((uv[j] - q) * n).sum(axis=1))
                 if J is not None:
-                    jac.append(_rows(_rows(n, Jp[j]), J[j]))
+                    jac.append(_rows(_rows(n, _projection_jacobian(cam, xc[j])), J[j]))
         r = np.concatenate(res)
         return (r, np.concatenate(jac)) if J is not None else r
 

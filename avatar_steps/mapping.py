@@ -244,7 +244,8 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
 
 
 def sample_image(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """An image's values at pixel positions uv (n, 2), bilinear, the border replicated outside."""
+    """An image's (H, W) or (H, W, C) values at pixel positions uv (n, 2): (n,) or (n, C),
+    bilinear, the border replicated outside."""
     import cv2
 
     return cv2.remap(
@@ -253,7 +254,7 @@ def sample_image(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
         uv[:, 1].astype(np.float32).reshape(-1, 1),
         cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_REPLICATE,
-    ).ravel()
+    ).reshape(len(uv), *img.shape[2:])
 
 
 def silhouette_fields(masks) -> list:

@@ -88,12 +88,12 @@ class SkinnedPoints:
         # The blends of all B skeletons as one product of the dense weights (n, J).
         blend = (self.W @ T.transpose(1, 0, 2, 3).reshape(nj, B * 12)).reshape(-1, B, 3, 4).transpose(1, 0, 2, 3)
         n = len(self.ji)
-        x = (self.template + (coeff[0].astype(np.float32) @ self.targets).reshape(n, 3)).astype(np.float64)
+        x = (self.template + body_mod.blend_targets(coeff[:1], self.targets).reshape(n, 3)).astype(np.float64)
         v = blend[0, :, :, 3] + (blend[0, :, :, :3] @ x[:, :, None])[..., 0]
         if not derivatives:
             return v
-        dcoeff = ((coeff[1:] - coeff[0]) / h[:, None]).astype(np.float32)
-        dx = (dcoeff @ self.targets).reshape(6, n, 3).astype(np.float64)
+        dcoeff = (coeff[1:] - coeff[0]) / h[:, None]
+        dx = body_mod.blend_targets(dcoeff, self.targets).reshape(6, n, 3).astype(np.float64)
         dblend = (blend[1:] - blend[:1]) / h[:, None, None, None]  # (6, n, 3, 4)
         dshape = (blend[0, None, :, :, :3] @ dx[..., None])[..., 0]  # (6, n, 3)
         dshape += dblend[..., 3] + (dblend[..., :3] @ x[None, :, :, None])[..., 0]
@@ -105,6 +105,8 @@ class SkinnedPoints:
         S = np.asarray(tf["skeleton_transforms"])[0]
         axes = np.stack([S[j, :3, :3] @ right_jacobian(pose[row]) for j, row in zip(self.bones, self.rows)])
         u = below - self.s_below[:, :, None] * S[self.bones, :3, 3][None]  # (n, nb, 3)
-        # d v / d theta_bc = a_c x u: axes (nb, 3, 3), column c the axis a_c.
-        dpose = np.cross(axes.transpose(0, 2, 1)[None], u[:, :, None, :])  # (n, nb, 3 c, 3)
-        return v, dshape, dpose.transpose(0, 3, 1, 2).reshape(n, 3, -1)
+        # d v / d theta_bc = a_c x u = [a_c]_x u: axes (nb, 3, 3), column c the axis a_c; the
+        # nb (9, 3) matrices [a_c]_x stacked by (row i, axis c), one batched product.
+        A = skew(axes.transpose(0, 2, 1)).transpose(0, 2, 1, 3).reshape(len(self.bones), 9, 3)  # (nb, i c, j)
+        dpose = (A @ u.transpose(1, 2, 0)).reshape(len(self.bones), 3, 3, n)  # (nb, i, c, n)
+        return v, dshape, dpose.transpose(3, 1, 0, 2).reshape(n, 3, -1)
