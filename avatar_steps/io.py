@@ -98,8 +98,8 @@ def _jsonable(x):
         return [_jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
         return _jsonable(x.tolist())
-    if isinstance(x, (np.floating,)):
-        return float(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None  # JSON has no infinity or NaN: null
     if isinstance(x, (np.integer,)):
         return int(x)
     if isinstance(x, np.bool_):

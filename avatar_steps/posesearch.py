@@ -129,10 +129,11 @@ def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_d
     }
 
 
-def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | None = None) -> list:
+def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | None = None, frame=None) -> list:
     """The search's starts (:class:`Hypothesis`): ``start`` (the geometric skeleton's aligned
-    reference, when there is one) first, then facings from the hull's chest axis by arm poses."""
-    y0, H, c, axis, _ = facing.hull_frame(occupancy, origin, voxel_size)
+    reference, when there is one) first, then facings from the hull's chest axis by arm poses.
+    ``frame``: the hull's :func:`avatar_steps.facing.hull_frame`, when the caller has it."""
+    y0, H, c, axis, _ = facing.hull_frame(occupancy, origin, voxel_size) if frame is None else frame
     # Facing cross(left, up) = (-az, 0, ax) for the left-right axis (ax, az); its yaw about +Y
     # (0 faces +Z, 90 faces +X). Which way along the axis is left is what the search finds.
     base = float(np.degrees(np.arctan2(-axis[1], axis[0])))
@@ -270,7 +271,8 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     t = time.perf_counter()
     small_cams, small_masks = scaled_views(cameras, masks)
     small_fields = mapping.silhouette_fields(small_masks)
-    tried = hypotheses(occupancy, origin, voxel_size, start)
+    frame = facing.hull_frame(occupancy, origin, voxel_size)
+    tried = hypotheses(occupancy, origin, voxel_size, start, frame)
     for h in tried:
         res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
         if res is not None:
@@ -303,7 +305,7 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         h = min(group, key=lambda g: g.cost)
         final(h)
         if i == 0:
-            tw = twin(h, facing.hull_frame(occupancy, origin, voxel_size)[0])
+            tw = twin(h, frame[0])
             res = _fit(tw, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
             tried.append(tw)
             if res is not None:
@@ -320,7 +322,7 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     fwd = np.cross(left, [0.0, 1.0, 0.0])
     fwd[1] = 0.0
     fwd /= max(np.linalg.norm(fwd), 1e-12)
-    y0 = facing.hull_frame(occupancy, origin, voxel_size)[0]
+    y0 = frame[0]
     return PoseSearch(
         {k: np.asarray(v, float) for k, v in J.items()},
         fwd,

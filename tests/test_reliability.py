@@ -204,3 +204,12 @@ def test_a_rigid_motion_moves_the_skeleton_alike(wolf64, theta, dx, dz):
     err = skeleton.joint_errors(sk2.joints, expect)
     assert np.mean(list(err.values())) < 0.03, err
     assert max(err.values()) < 0.08, err
+
+
+def test_json_outputs_are_strict_json(tmp_path):
+    """A search hypothesis whose fit failed has an infinite cost; Python's json would write it as
+    `Infinity`, which strict readers (JavaScript's JSON.parse, jq) refuse: it is written as null."""
+    p = tmp_path / "skeleton.json"
+    io.write_json(p, {"cost": float("inf"), "rms": np.float64("nan"), "ok": [1.5, np.float32(2.0)]})
+    data = json.loads(p.read_text(), parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+    assert data == {"cost": None, "rms": None, "ok": [1.5, 2.0]}
