@@ -183,14 +183,17 @@ def identity(shapes, vertex_indices=None) -> dict:
     rest = np.repeat(template[None], len(shapes), axis=0)
     targets = _targets(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
     sel = slice(None) if vertex_indices is None else np.asarray(vertex_indices)
-    rest[:, sel] += blend_targets(coeff, targets).reshape(len(shapes), -1, 3)
+    # The whole product (not blend_targets): the synthetic ground truth is made here, and its
+    # float32 sums stay exactly as they were (tests/test_garments.py pins its digest).
+    rest[:, sel] += (coeff.astype(np.float32) @ targets).reshape(len(shapes), -1, 3)
     return {"rest_skeleton_transforms": rest_skeleton, "rest_vertices": rest}
 
 
 def blend_targets(coeff: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """``coeff (B, S) @ targets (S, 3n)`` in float32 over the targets some row weights: a
     phenotype weights at most about a hundred of the 624 (its anchors' neighbours), so this is
-    several times faster than the whole product, with the same terms."""
+    several times faster than the whole product, with the same terms (summed in another order:
+    float32 results may differ in the last place)."""
     nz = np.flatnonzero(np.any(coeff != 0, axis=0))
     return coeff[:, nz].astype(np.float32) @ targets[nz]
 
