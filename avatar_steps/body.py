@@ -183,9 +183,11 @@ def identity(shapes, vertex_indices=None) -> dict:
     rest = np.repeat(template[None], len(shapes), axis=0)
     targets = _targets(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
     sel = slice(None) if vertex_indices is None else np.asarray(vertex_indices)
-    # The whole product (not blend_targets): the synthetic ground truth is made here, and its
-    # float32 sums stay exactly as they were (tests/test_garments.py pins its digest).
-    rest[:, sel] += (coeff.astype(np.float32) @ targets).reshape(len(shapes), -1, 3)
+    # The whole mesh by the whole product: the synthetic ground truth is made here, and its
+    # float32 sums stay as they were (tests/test_garments.py pins its digest). A sample of
+    # vertices blends as the fit's skinned sample does (blend_targets), to the last bit.
+    blended = coeff.astype(np.float32) @ targets if vertex_indices is None else blend_targets(coeff, targets)
+    rest[:, sel] += blended.reshape(len(shapes), -1, 3)
     return {"rest_skeleton_transforms": rest_skeleton, "rest_vertices": rest}
 
 
