@@ -183,9 +183,8 @@ def identity(shapes, vertex_indices=None) -> dict:
     rest = np.repeat(template[None], len(shapes), axis=0)
     targets = _targets(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
     sel = slice(None) if vertex_indices is None else np.asarray(vertex_indices)
-    # The whole mesh by the whole product: the synthetic ground truth is made here, and its
-    # float32 sums stay as they were (tests/test_garments.py pins its digest). A sample of
-    # vertices blends as the fit's skinned sample does (blend_targets), to the last bit.
+    # The whole mesh (the synthetic ground truth, its digest pinned) by the whole product; a
+    # sample as the fit's skinned sample blends it, to the last bit.
     blended = coeff.astype(np.float32) @ targets if vertex_indices is None else blend_targets(coeff, targets)
     rest[:, sel] += blended.reshape(len(shapes), -1, 3)
     return {"rest_skeleton_transforms": rest_skeleton, "rest_vertices": rest}
@@ -194,8 +193,7 @@ def identity(shapes, vertex_indices=None) -> dict:
 def blend_targets(coeff: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """``coeff (B, S) @ targets (S, 3n)`` in float32 over the targets some row weights: a
     phenotype weights at most about a hundred of the 624 (its anchors' neighbours), so this is
-    several times faster than the whole product, with the same terms (summed in another order:
-    float32 results may differ in the last place)."""
+    several times faster than the whole product, with the same terms (in another order)."""
     nz = np.flatnonzero(np.any(coeff != 0, axis=0))
     return coeff[:, nz].astype(np.float32) @ targets[nz]
 
