@@ -39,6 +39,7 @@ from avatar_steps.freeform import refine_surface
 from avatar_steps.lsq import levenberg_marquardt
 from avatar_steps.mapping import sample_image, silhouette_fields
 from avatar_steps.skinning import FD_STEP, SkinnedPoints
+from avatar_steps.skirt import skirt_layer, with_layer
 
 # Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
 # skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
@@ -87,6 +88,7 @@ class FitResult:
     # The fitted body in the avatar's topology (the decimated reference's, or the full mesh)
     # before the free-form layer: set by :func:`fit_avatar`, None from :func:`fit_body` alone.
     body_vertices: np.ndarray | None = None
+    body_faces: np.ndarray | None = None  # its faces (the avatar's may add a skirt layer)
 
 
 @lru_cache(maxsize=4)
@@ -404,8 +406,10 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
     Returns
     -------
     (FitResult, vertices (N, 3), faces (F, 3), timings_s dict): the vertices are the body after
-    the free-form layer; ``FitResult.body_vertices`` the same topology before it (the body model
-    at the fitted parameters).
+    the free-form layer, then a skirt layer's where the silhouettes bridge the legs
+    (:mod:`avatar_steps.skirt`: appended, the body's faces inside it left out);
+    ``FitResult.body_vertices``/``body_faces`` the body's topology before it (the body model at
+    the fitted parameters).
     """
     from threadpoolctl import threadpool_limits
 
@@ -436,6 +440,8 @@ def _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform):
         V, F = res.vertices, body_mod.rig().faces
     res.body_vertices = V  # refine_surface works on a copy
     t = time.perf_counter()
+    res.body_faces = F
     if freeform > 0:
         V = refine_surface(V, F, cameras, masks, hull, freeform, fields=fields)
+        V, F = with_layer(V, F, skirt_layer(V, F, res.body_vertices, res.joints, cameras, masks))
     return res, V, F, {"fit_body": t_fit, "fit_freeform": time.perf_counter() - t}

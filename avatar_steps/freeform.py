@@ -106,7 +106,10 @@ def refine_surface(
         if hd is not None:
             dist, grad, origin, vs = hd
             out = trilinear(dist, V, origin, vs)
-            far = out > vs
+            # Beyond the hull's box nothing is known (a view may cut the subject at its frame
+            # there: a hand out of the picture); the field's border value would pull it back.
+            rel = (V - origin) / vs
+            far = (out > vs) & np.all((rel >= 0) & (rel <= np.array(dist.shape)), axis=1)
             if far.any():
                 g = trilinear(grad, V[far], origin, vs)
                 g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)

@@ -28,6 +28,7 @@ from avatar_steps import (
     reference,
     silhouette,
     skeleton,
+    skirt,
     slicing,
 )
 from avatar_steps.dataset import Dataset, dataset_cameras, segment_params, segment_views, select_views, view_stubs
@@ -311,10 +312,13 @@ def fit_stage(cams, masks, info: dict, hull=None, ref=None, iterations: int = 12
 def skinned_avatar(V, F, C, joints: dict, ref=None):
     """The avatar skinned to the HAnim joints (the reference body's weights), or None on a vertex mismatch."""
     jn, w = skin_weights(*((ref.map_faces, ref.map_bary) if ref is not None else (None, None)))
-    if len(jn) != len(V):
+    if len(jn) > len(V):
         return None
-    parents = hanim_parents()
     names = JOINT_ORDER
+    if len(V) > len(jn):  # a skirt layer after the body's vertices
+        lj, lw = skirt.layer_weights(V[len(jn) :], V[: len(jn)], jn, w, joints, names)
+        jn, w = np.vstack([jn, lj]), np.vstack([w, lw])
+    parents = hanim_parents()
     return SkinnedAvatar(
         V,
         F,
@@ -344,6 +348,7 @@ class Reconstruction:
     fit: object = None  # fit.FitResult
     fit_vertices: np.ndarray | None = None
     vertices: np.ndarray | None = None  # the avatar's shape
+    faces: np.ndarray | None = None  # its faces (the aligned reference's, or with a skirt layer)
     colors: np.ndarray | None = None
     joints: dict | None = None  # the avatar's skeleton (of the fit, or the aligned reference)
     glb: object = None  # export.SkinnedAvatar
@@ -423,7 +428,7 @@ def run_pipeline(ds: Dataset, options: Options = Options(), avatar: bool = True)
         rec.vertices, rec.joints = rec.paper.candidates[rec.paper.best], al.joints
     if o.method == "fit":
         t = time.perf_counter()
-        res, V, _, _, _ = fit_stage(
+        res, V, F, _, _ = fit_stage(
             cams,
             masks,
             rec.aligned_info,
@@ -434,6 +439,7 @@ def run_pipeline(ds: Dataset, options: Options = Options(), avatar: bool = True)
         )
         timings["fit_body"] = time.perf_counter() - t
         rec.fit, rec.fit_vertices, rec.vertices, rec.joints = res, V, V, res.joints
+    rec.faces = F
     t = time.perf_counter()
     rec.colors, _ = color.vertex_colors(rec.vertices, F, cams, images, masks)
     timings["color"] = time.perf_counter() - t

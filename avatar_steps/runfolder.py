@@ -24,6 +24,7 @@ from avatar_steps import hull as hull_mod
 from avatar_steps import io
 from avatar_steps.errors import InputError, require
 from avatar_steps.reference import PART_COLORS
+from avatar_steps.skirt import layer_parts
 
 # ---------------------------------------------------------------- the segment folder ({results}/{dataset}/silhouettes)
 SEGMENT_INFO = "segment.json"
@@ -271,10 +272,11 @@ def write_candidate(run: Path, name: str, X, F, attrs: dict) -> None:
 def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
     """avatar_fit.ply (grey, a part label per vertex), avatar_body.ply (the same topology before the
     free-form layer: ``res.body_vertices``) and fit.json (the fitted body's parameters)."""
-    io.write_ply(run / AVATAR_FIT, V, F, colors=grey(len(V)), vertex_attributes={"part": parts.astype(np.int32)})
+    lp = layer_parts(parts, V)
+    io.write_ply(run / AVATAR_FIT, V, F, colors=grey(len(V)), vertex_attributes={"part": lp.astype(np.int32)})
     if res.body_vertices is not None:
-        B = res.body_vertices
-        io.write_ply(run / AVATAR_BODY, B, F, colors=grey(len(B)), vertex_attributes={"part": parts.astype(np.int32)})
+        B, BF = res.body_vertices, F if res.body_faces is None else res.body_faces
+        io.write_ply(run / AVATAR_BODY, B, BF, colors=grey(len(B)), vertex_attributes={"part": parts.astype(np.int32)})
     io.write_json(
         run / FIT_INFO,
         {

@@ -69,6 +69,21 @@ def test_freeform_does_not_undo_a_good_fit(wolf_views):
     assert np.abs(V - V0).max() < 0.03  # offsets of a few millimetres, no fold-over jumps
 
 
+def test_freeform_keeps_to_the_hull_only_inside_its_box(wolf_views):
+    """A view that cuts the subject at its frame leaves the hull's box short of a hand: beyond the
+    box nothing is known, and the layer must not pull the hand back onto the box (it did: the
+    field's border value, 12 cm on clothed_dress's hands)."""
+    cams, masks, _ = wolf_views
+    h, al, info = _start(cams, masks)
+    res, V0, F, _, _ = pipeline.fit_stage(cams, masks, info, None, None, freeform=0)
+    vs, origin = h.grid.voxel_size, h.grid.origin
+    cut = int((0.35 - origin[0]) / vs)  # the box ends at x = 0.35 m: the left hand beyond it
+    beyond = V0[:, 0] > origin[0] + (cut + 2) * vs
+    assert beyond.sum() > 500
+    V = freeform.refine_surface(V0, F, cams, masks, (h.occupancy[:cut], origin, vs))
+    assert np.abs(V - V0)[beyond].max() < 0.03, np.abs(V - V0)[beyond].max()
+
+
 @pytest.mark.parametrize("name", POSES)
 def test_fit_beats_the_paper_on_poses(name, pose_fits):
     """Issue bar: at least 30% lower mean surface error than the paper's mapping on every pose."""

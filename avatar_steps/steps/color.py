@@ -78,7 +78,10 @@ def cmd_export(args) -> None:
     require(not missing, run / rf.ALIGNED_INFO, f"joints.{missing[0] if missing else ''}", "present")
     ref = reference_of(start)
     require(
-        ref is None or len(ref.vertices) == len(V), run / rf.AVATAR, "vertices", "the aligned reference's vertex count"
+        ref is None or len(ref.vertices) <= len(V),
+        run / rf.AVATAR,
+        "vertices",
+        "the aligned reference's vertices (then a skirt layer's)",
     )
     av = skinned_avatar(V, F, C, joints, ref)
     require(av is not None, run / rf.AVATAR, "vertices", "as many vertices as the reference body")

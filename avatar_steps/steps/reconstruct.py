@@ -14,6 +14,7 @@ from avatar_steps import runfolder as rf
 from avatar_steps.dataset import Dataset, check_ground_truth
 from avatar_steps.errors import InputError
 from avatar_steps.pipeline import Options, run_pipeline, skeleton_or_fail
+from avatar_steps.skirt import layer_parts
 from avatar_steps.steps import THRESHOLD, check_output, info, options_from_args
 from avatar_steps.steps.color import TEXTURE_SIZE
 from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, hull_surface_metrics, pose_metrics, summary
@@ -39,18 +40,18 @@ def write_reconstruction(out: Path, rec, options: Options) -> None:
     al = rec.aligned
     attrs = {"part": al.parts.astype(np.int32)}
     rf.write_aligned(out, al, rec.aligned_info)
+    F = rec.faces
     if rec.paper is not None:
         for name, X in rec.paper.candidates.items():
             rf.write_candidate(out, name, X, al.faces, attrs)
     if rec.fit is not None:
-        rf.write_fit(
-            out, rec.fit, rec.fit_vertices, al.faces, al.parts, {"timings_s": {"fit_body": timings["fit_body"]}}
-        )
-    io.write_ply(out / rf.AVATAR, rec.vertices, al.faces, colors=rec.colors, vertex_attributes=attrs)
+        rf.write_fit(out, rec.fit, rec.fit_vertices, F, al.parts, {"timings_s": {"fit_body": timings["fit_body"]}})
+    attrs = {"part": layer_parts(al.parts, rec.vertices).astype(np.int32)}
+    io.write_ply(out / rf.AVATAR, rec.vertices, F, colors=rec.colors, vertex_attributes=attrs)
     io.write_json(out / rf.SHAPE_INFO, {"method": options.method, "joints": rec.joints})
     if rec.glb.texture is not None:
         rf.write_texture(out, rec.glb.atlas, rec.glb.texture)
-        export.write_obj(out / rf.OBJ, rec.vertices, al.faces, rec.glb.atlas, rf.TEXTURE)
+        export.write_obj(out / rf.OBJ, rec.vertices, F, rec.glb.atlas, rf.TEXTURE)
     export.write_glb(out / rf.GLB, rec.glb)
 
 
@@ -112,7 +113,7 @@ def plausibility_warnings(rec, opts: Options, strict: bool = False) -> list:
     with ``strict``, the first that predicts a failure refuses the run."""
     warnings = plausibility.check_warnings(rec.cameras, rec.masks, opts.margin)
     if rec.vertices is not None:
-        warnings += plausibility.avatar_warnings(rec.vertices, rec.aligned.faces, rec.cameras, rec.masks)
+        warnings += plausibility.avatar_warnings(rec.vertices, rec.faces, rec.cameras, rec.masks)
     bad = [w for w in warnings if w["severity"] == "unusable"]
     if strict and bad:
         w = bad[0]
@@ -133,7 +134,7 @@ def write_run(
     timings = rec.timings
     if rec.glb is not None and texture_size:  # the texture from the input views, read again
         images = [io.read_image(ds.image_path(c.id), (c.width, c.height)) for c in rec.cameras]
-        F = rec.aligned.faces
+        F = rec.faces
         rec.glb.atlas, baked, timings["texture_atlas"], timings["texture_bake"] = texture.texture_avatar(
             rec.vertices, F, rec.cameras, images, rec.masks, rec.colors, texture_size
         )

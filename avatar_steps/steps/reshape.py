@@ -95,7 +95,8 @@ def cmd_fit(args) -> None:
         cams, masks, start, (occ.astype(bool), origin, vs), ref, args.iterations, args.freeform
     )
     elapsed = time.perf_counter() - t
-    require(len(V) == len(parts), run / rf.ALIGNED, "vertices", f"{len(V)} vertices, as the fitted body")
+    n = len(res.body_vertices)
+    require(n == len(parts), run / rf.ALIGNED, "vertices", f"{n} vertices, as the fitted body")
     rf.write_fit(
         run,
         res,

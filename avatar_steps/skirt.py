@@ -1,0 +1,262 @@
+"""The fit method's skirt layer: one surface bridging the legs, where a garment joins them.
+
+A skirt, a dress or a coat's skirts join the legs below the crotch; the body model's two legs
+cannot (its topology has no surface between them), and its free-form layer only stretches the legs
+towards the garment's outline. Where the silhouettes say the legs are bridged, this layer adds
+a tube from just above the crotch down to the hem, and hides the body's surface inside it.
+
+The tube's cross-section at each height is the visual hull's own, computed exactly from the
+masks in that horizontal plane (each mask mapped by its plane homography onto a 2 mm grid, all
+of them intersected), rather than from the voxel hull. With few views that section is a polygon
+whose corners stand off the garment; the layer replaces it by the quadratic B-spline with the
+same control polygon (Chaikin's corner cutting), which touches each side at its middle, tangent
+to it: a side is a silhouette's tangent line, so the curve keeps to every silhouette while its
+corners come in.
+
+Frames: world, metres, +Y up (docs/conventions.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+RING_M = 0.015  # the rings' spacing
+SECTORS = 64  # vertices per ring
+CELL_M = 0.002  # the cross-section's grid
+HALF_M = 0.5  # the cross-section's window about the legs' midpoint, each way
+GAP_M = 0.025  # a bridge: somewhere the bridged midpoint stands this far outside both legs
+LENGTH_M = 0.08  # and the bridge reaches this far below the crotch
+LEGS = (("l_hip", "l_knee", "l_ankle"), ("r_hip", "r_knee", "r_ankle"))
+
+
+@dataclass
+class Layer:
+    """The skirt layer: its vertices (n, 3), its faces (f, 3) over them, and the body vertices
+    it hides (a bool mask over the body's vertices)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    hidden: np.ndarray
+
+
+def leg_axis_at(joints: dict, names, y: float) -> np.ndarray | None:
+    """The point at height ``y`` of a leg's axis (hip -> knee -> ankle), or None below the ankle."""
+    P = [np.asarray(joints[n], float) for n in names]
+    for a, b in zip(P, P[1:]):
+        if a[1] >= y >= b[1] and a[1] > b[1]:
+            return a + (b - a) * (a[1] - y) / (a[1] - b[1])
+    return None
+
+
+def legs_midpoint(joints: dict, y: float) -> np.ndarray | None:
+    """The midpoint at height ``y`` of the two legs' axes (None where either leg has ended)."""
+    p = [leg_axis_at(joints, names, y) for names in LEGS]
+    return None if p[0] is None or p[1] is None else (p[0] + p[1]) / 2
+
+
+def _inside_all(cameras, masks, X: np.ndarray) -> bool:
+    for cam, m in zip(cameras, masks):
+        uv, z = cam.project(X[None])
+        u, v = int(round(uv[0, 0])), int(round(uv[0, 1]))
+        if z[0] <= 0 or not (0 <= u < m.shape[1] and 0 <= v < m.shape[0]) or not m[v, u]:
+            return False
+    return True
+
+
+def bridged_span(body_V, body_F, joints: dict, cameras, masks) -> tuple[float, float] | None:
+    """(y of the crotch, y of the hem) where the silhouettes bridge the legs, or None.
+
+    Going down from the hips, the legs' midpoint first lies inside the body's own silhouettes
+    (the pelvis; thighs that touch), then, below the crotch, outside one of them: some view sees
+    between the legs. There it is bridged while it stays inside every mask. A bridge counts
+    when it reaches ``LENGTH_M`` below the crotch and somewhere stands ``GAP_M`` from the body.
+    """
+    from scipy.spatial import cKDTree
+
+    from avatar_steps.reference import silhouettes
+
+    tree, own = cKDTree(body_V), silhouettes(body_V, body_F, cameras)
+    y = min(joints["l_hip"][1], joints["r_hip"][1])
+    crotch, hem, gap = None, None, 0.0
+    while True:
+        m = legs_midpoint(joints, y)
+        if m is None:
+            break
+        if crotch is None and not _inside_all(cameras, own, m):
+            crotch = y
+        if crotch is not None:
+            if not _inside_all(cameras, masks, m):
+                break
+            hem, gap = y, max(gap, tree.query(m)[0])
+        y -= RING_M / 3
+    if crotch is None or hem is None or crotch - hem < LENGTH_M or gap < GAP_M:
+        return None
+    return crotch, hem
+
+
+def cross_section(cameras, masks, y: float, centre: np.ndarray) -> np.ndarray | None:
+    """The visual hull's section at height ``y`` about ``centre``: (m, 2) (x, z) of its convex
+    outline, counter-clockwise, or None when ``centre`` is outside it."""
+    import cv2
+
+    n = int(round(2 * HALF_M / CELL_M))
+    x0, z0 = centre[0] - HALF_M, centre[2] - HALF_M
+    A = np.array([[1.0, 0, 0], [0, 0, y], [0, 1.0, 0], [0, 0, 1.0]])  # (x, z, 1) -> (x, y, z, 1)
+    G = np.array([[CELL_M, 0, x0], [0, CELL_M, z0], [0, 0, 1.0]])  # grid (col, row, 1) -> (x, z, 1)
+    inside = np.ones((n, n), bool)
+    for cam, m in zip(cameras, masks):
+        H = cam.plane_homography(A) @ G
+        w = cv2.warpPerspective(
+            m.astype(np.uint8) * 255, H, (n, n), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0
+        )
+        inside &= w >= 128
+    _, lab = cv2.connectedComponents(inside.astype(np.uint8), connectivity=4)
+    c = lab[n // 2, n // 2]
+    if c == 0:
+        return None
+    cs, _ = cv2.findContours((lab == c).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    hull = cv2.convexHull(max(cs, key=len))
+    poly = cv2.approxPolyDP(hull, 1.5, True)[:, 0].astype(float)
+    return np.c_[x0 + poly[:, 0] * CELL_M, z0 + poly[:, 1] * CELL_M]
+
+
+def corner_cut(poly: np.ndarray, rounds: int = 5) -> np.ndarray:
+    """Chaikin's corner cutting of a closed polygon: tends to the quadratic B-spline of it,
+    which touches each side at its midpoint."""
+    P = np.asarray(poly, float)
+    for _ in range(rounds):
+        Q = np.roll(P, -1, axis=0)
+        P = np.stack([0.75 * P + 0.25 * Q, 0.25 * P + 0.75 * Q], axis=1).reshape(-1, 2)
+    return P
+
+
+def radii(curve: np.ndarray, centre_xz: np.ndarray, sectors: int = SECTORS) -> np.ndarray:
+    """(sectors,) distance from ``centre_xz`` to a closed star-shaped curve at equal angles."""
+    d = curve - centre_xz
+    a, r = np.arctan2(d[:, 1], d[:, 0]), np.hypot(d[:, 0], d[:, 1])
+    o = np.argsort(a)
+    a, r = a[o], r[o]
+    a, r = np.r_[a[-1] - 2 * np.pi, a, a[0] + 2 * np.pi], np.r_[r[-1], r, r[0]]
+    return np.interp(np.linspace(-np.pi, np.pi, sectors, endpoint=False), a, r)
+
+
+def tube_faces(rings: int, sectors: int = SECTORS) -> np.ndarray:
+    """Triangles of a tube of ``rings`` rings of ``sectors`` vertices, ring k at rows k*sectors."""
+    k, j = np.meshgrid(np.arange(rings - 1), np.arange(sectors), indexing="ij")
+    a, b = k * sectors + j, k * sectors + (j + 1) % sectors
+    c, d = a + sectors, b + sectors
+    return np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([b, d, c], -1).reshape(-1, 3)])
+
+
+def skirt_layer(V, F, body_V, joints: dict, cameras, masks) -> Layer | None:
+    """The skirt layer of an avatar, or None where the silhouettes do not bridge the legs.
+
+    Parameters
+    ----------
+    V : (N, 3) the avatar's vertices (after the free-form layer); F : (M, 3) its faces.
+    body_V : (N, 3) the fitted body (before the free-form layer), which says where the crotch is.
+    joints : the fitted body's HAnim joints (world, metres).
+    cameras, masks : the views (masks (H, W) bool).
+    """
+    span = bridged_span(body_V, F, joints, cameras, masks)
+    if span is None:
+        return None
+    crotch, hem = span
+    ys = np.arange(crotch + 2 * RING_M, hem - 1e-9, -RING_M)
+    ang = np.linspace(-np.pi, np.pi, SECTORS, endpoint=False)
+    R, C = [], []
+    for y in ys:
+        c = legs_midpoint(joints, min(y, crotch))
+        poly = cross_section(cameras, masks, y, c)
+        if poly is None or len(poly) < 3:
+            return None
+        R.append(radii(corner_cut(poly), c[[0, 2]]))
+        C.append([c[0], y, c[2]])
+    R, C = np.array(R), np.array(C)
+    X = C[:, None, :] + R[..., None] * np.stack([np.cos(ang), np.zeros_like(ang), np.sin(ang)], -1)[None]
+    faces = tube_faces(len(ys))
+    P = X.reshape(-1, 3)
+    t = faces[len(faces) // 4]
+    nrm = np.cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]])
+    if np.dot(nrm, P[t[0]] - C[len(ys) // 4]) < 0:  # outwards
+        faces = faces[:, ::-1]
+    return Layer(P, faces, _hidden(V, ys, C, R))
+
+
+def _hidden(V, ys, C, R, margin: float = 0.003) -> np.ndarray:
+    """Vertices of V inside the tube (by more than ``margin``)."""
+    inside = np.zeros(len(V), bool)
+    band = (V[:, 1] <= ys[0]) & (V[:, 1] >= ys[-1])
+    P = V[band]
+    k = np.interp(P[:, 1], ys[::-1], np.arange(len(ys))[::-1])
+    k0 = np.clip(np.floor(k).astype(int), 0, len(ys) - 1)
+    k1, f = np.minimum(k0 + 1, len(ys) - 1), k - np.floor(k)
+    c = C[k0] * (1 - f)[:, None] + C[k1] * f[:, None]
+    d = P - c
+    s = (np.arctan2(d[:, 2], d[:, 0]) + np.pi) / (2 * np.pi) * SECTORS
+    j0 = np.floor(s).astype(int) % SECTORS
+    j1, g = (j0 + 1) % SECTORS, s - np.floor(s)
+    r = (R[k0, j0] * (1 - g) + R[k0, j1] * g) * (1 - f) + (R[k1, j0] * (1 - g) + R[k1, j1] * g) * f
+    inside[np.flatnonzero(band)] = np.hypot(d[:, 0], d[:, 2]) < r - margin
+    return inside
+
+
+def with_layer(V, F, layer: Layer | None) -> tuple[np.ndarray, np.ndarray]:
+    """The avatar's vertices and faces with the layer: its vertices appended after the body's,
+    the body's faces inside it left out (their vertices stay, unused, so that the body's
+    vertex order, weights and parts are kept)."""
+    if layer is None:
+        return V, F
+    keep = ~layer.hidden[F].all(axis=1)
+    return np.vstack([V, layer.vertices]), np.vstack([F[keep], layer.faces + len(V)])
+
+
+def layer_parts(parts: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Body part labels for every vertex of an avatar whose first ``len(parts)`` vertices are the
+    body's: a layer's vertex takes its nearest body vertex's part."""
+    n = len(parts)
+    if len(V) == n:
+        return parts
+    from scipy.spatial import cKDTree
+
+    _, near = cKDTree(V[:n]).query(V[n:])
+    return np.r_[parts, parts[near]]
+
+
+def layer_weights(layer_V, body_V, body_joints, body_weights, joints: dict, joint_names, rise_m: float = 0.15):
+    """Skinning of the layer's vertices (n, 3), as :func:`avatar_steps.export.skin_weights`:
+    (joints (n, 4) uint16, weights (n, 4) float32).
+
+    A vertex follows the two hips, the left as far as it stands towards the left leg's axis
+    (a smoothstep between the axes), and at the top, over ``rise_m``, it blends into the body's
+    own weights about the crotch (the mean of the 32 body vertices nearest to the top ring's
+    centre: one blend for the whole ring, so that no two neighbours follow different legs).
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(layer_V)
+    top_ring = layer_V[layer_V[:, 1] >= layer_V[:, 1].max() - 1e-9]
+    _, near = cKDTree(body_V).query(top_ring.mean(axis=0), k=min(32, len(body_V)))
+    pelvis = np.zeros(len(joint_names))
+    np.add.at(pelvis, body_joints[np.atleast_1d(near)].astype(int).ravel(), body_weights[np.atleast_1d(near)].ravel())
+    W = np.repeat((pelvis / pelvis.sum())[None], n, axis=0)
+    lo = min(joints["l_ankle"][1], joints["r_ankle"][1])
+    hi = min(joints["l_hip"][1], joints["r_hip"][1])
+    L = np.array([leg_axis_at(joints, LEGS[0], float(np.clip(y, lo, hi))) for y in layer_V[:, 1]])
+    Rr = np.array([leg_axis_at(joints, LEGS[1], float(np.clip(y, lo, hi))) for y in layer_V[:, 1]])
+    u = np.asarray(joints["l_hip"], float) - np.asarray(joints["r_hip"], float)
+    u[1] = 0.0
+    u /= np.linalg.norm(u)
+    s = np.clip(((layer_V - Rr) @ u) / np.maximum((L - Rr) @ u, 1e-6), 0, 1)
+    s = s * s * (3 - 2 * s)
+    legs = np.zeros_like(W)
+    legs[:, joint_names.index("l_hip")], legs[:, joint_names.index("r_hip")] = s, 1 - s
+    t = np.clip((layer_V[:, 1].max() - layer_V[:, 1]) / rise_m, 0, 1)[:, None]
+    W = (1 - t) * W + t * legs
+    top = np.argsort(-W, axis=1)[:, :4]
+    w = np.take_along_axis(W, top, axis=1)
+    w = (w / np.maximum(w.sum(axis=1, keepdims=True), 1e-12)).astype(np.float32)
+    top[w == 0] = 0
+    return top.astype(np.uint16), w
