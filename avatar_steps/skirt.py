@@ -4,6 +4,8 @@ A skirt, a dress or a coat's skirts join the legs below the crotch; the body mod
 cannot (its topology has no surface between them), and its free-form layer only stretches the legs
 towards the garment's outline. Where the silhouettes say the legs are bridged, this layer adds
 a tube from just above the crotch down to the hem, and hides the body's surface inside it.
+The crotch is the fitted body's; the bridge is where the legs' midpoint below it projects
+inside every mask.
 
 The tube's cross-section at each height is the visual hull's own, computed exactly from the
 masks in that horizontal plane (each mask mapped by its plane homography onto a 2 mm grid, all
@@ -56,44 +58,54 @@ def legs_midpoint(joints: dict, y: float) -> np.ndarray | None:
     return None if p[0] is None or p[1] is None else (p[0] + p[1]) / 2
 
 
-def _inside_all(cameras, masks, X: np.ndarray) -> bool:
-    for cam, m in zip(cameras, masks):
-        uv, z = cam.project(X[None])
-        u, v = int(round(uv[0, 0])), int(round(uv[0, 1]))
-        if z[0] <= 0 or not (0 <= u < m.shape[1] and 0 <= v < m.shape[0]) or not m[v, u]:
-            return False
-    return True
+def _inside(cameras, images, X: np.ndarray) -> np.ndarray:
+    """(n,) bool: each point of X (n, 3) projects inside the image of every view."""
+    ok = np.ones(len(X), bool)
+    for cam, m in zip(cameras, images):
+        uv, z = cam.project(X)
+        p = np.round(uv).astype(int)
+        inb = (z > 0) & (p[:, 0] >= 0) & (p[:, 0] < m.shape[1]) & (p[:, 1] >= 0) & (p[:, 1] < m.shape[0])
+        hit = np.zeros(len(X), bool)
+        hit[inb] = m[p[inb, 1], p[inb, 0]]
+        ok &= hit
+    return ok
+
+
+def crotch_height(body_V, joints: dict, slab_m: float = 0.01) -> float:
+    """The crotch's height: the lowest body vertex near the plane midway between the legs (within
+    ``slab_m`` of it, between the knees and the hips). Thighs that touch below it count as body."""
+    u = np.asarray(joints["l_hip"], float) - np.asarray(joints["r_hip"], float)
+    u[1] = 0.0
+    u /= np.linalg.norm(u)
+    lo = max(joints["l_knee"][1], joints["r_knee"][1])
+    top = min(joints["l_hip"][1], joints["r_hip"][1])
+    P = body_V[(body_V[:, 1] > lo) & (body_V[:, 1] < top)]
+    mids = np.array([legs_midpoint(joints, y) for y in P[:, 1]])
+    near = np.abs((P - mids) @ u) < slab_m
+    return float(P[near, 1].min()) if near.any() else top
 
 
 def bridged_span(body_V, body_F, joints: dict, cameras, masks) -> tuple[float, float] | None:
     """(y of the crotch, y of the hem) where the silhouettes bridge the legs, or None.
 
-    Going down from the hips, the legs' midpoint first lies inside the body's own silhouettes
-    (the pelvis; thighs that touch), then, below the crotch, outside one of them: some view sees
-    between the legs. There it is bridged while it stays inside every mask. A bridge counts
-    when it reaches ``LENGTH_M`` below the crotch and somewhere stands ``GAP_M`` from the body.
+    Below the crotch (:func:`crotch_height`) the legs' midpoint is bridged while it stays
+    inside every mask. A bridge counts when it reaches ``LENGTH_M`` below the crotch and
+    somewhere stands ``GAP_M`` from the body: trousers leave the views a gap between the legs.
     """
     from scipy.spatial import cKDTree
 
-    from avatar_steps.reference import silhouettes
-
-    tree, own = cKDTree(body_V), silhouettes(body_V, body_F, cameras)
-    y = min(joints["l_hip"][1], joints["r_hip"][1])
-    crotch, hem, gap = None, None, 0.0
-    while True:
-        m = legs_midpoint(joints, y)
-        if m is None:
-            break
-        if crotch is None and not _inside_all(cameras, own, m):
-            crotch = y
-        if crotch is not None:
-            if not _inside_all(cameras, masks, m):
-                break
-            hem, gap = y, max(gap, tree.query(m)[0])
-        y -= RING_M / 3
-    if crotch is None or hem is None or crotch - hem < LENGTH_M or gap < GAP_M:
+    crotch = crotch_height(body_V, joints)
+    ys = np.arange(crotch, min(joints["l_ankle"][1], joints["r_ankle"][1]), -RING_M / 3)
+    M = [legs_midpoint(joints, y) for y in ys]
+    n = next((k for k, m in enumerate(M) if m is None), len(M))
+    if n < 2:
         return None
-    return crotch, hem
+    ys, M = ys[:n], np.array(M[:n])
+    off = np.flatnonzero(~_inside(cameras, masks, M))
+    h = (off[0] if len(off) else n) - 1
+    if h < 0 or ys[0] - ys[h] < LENGTH_M or cKDTree(body_V).query(M[: h + 1])[0].max() < GAP_M:
+        return None
+    return float(ys[0]), float(ys[h])
 
 
 def cross_section(cameras, masks, y: float, centre: np.ndarray) -> np.ndarray | None:
