@@ -130,6 +130,11 @@ def write_glb(path, av: SkinnedAvatar) -> None:
     faces = av.atlas.faces if textured else av.faces
     V = av.vertices[keep].astype(np.float32)
     N = vertex_normals(av.vertices, av.faces)[keep].astype(np.float32)
+    N[np.linalg.norm(N, axis=1) < 0.5] = (
+        0,
+        1,
+        0,
+    )  # a vertex no triangle uses (a skirt layer's hidden body): glTF wants unit normals
     IDX = faces.astype(np.uint32).ravel()
     JN = av.joints[keep].astype(np.uint16)
     WT = av.weights[keep].astype(np.float32)

@@ -23,7 +23,7 @@ def avatar(request, tmp_path_factory):
     out = tmp_path_factory.mktemp("clothed") / name
     synthetic.write_dataset(synthetic.render_spec(spec), spec, out, p)
     rec = run_pipeline(Dataset(out), Options(views=8))
-    glb = out.parent / f"{name}.glb"
+    glb = out / "avatar.glb"
     export.write_glb(glb, rec.glb)
     av, ibm, _ = export.read_glb(glb)
     n = len(rec.vertices)
@@ -70,3 +70,12 @@ def test_a_skirt_layer_bridges_the_legs(avatar):
     gv, gf, _, _ = io.read_mesh(ds / "gt" / "mesh.ply")
     m = evaluate.surface_metrics(av.vertices[:n], av.faces, gv, gf)
     assert m["surface_mean_m"] < (0.0045 if name == "clothed_dress" else 0.007), (name, m["surface_mean_m"])
+
+
+def test_the_khronos_validator_passes_the_skirt_layer(avatar):
+    """The layer leaves the hidden body vertices unused: their normals must still be unit ones."""
+    from test_avatar_export import validator_report
+
+    *_, ds, _ = avatar
+    report = validator_report(ds / "avatar.glb")
+    assert report["errors"] == 0 and report["warnings"] == 0, report
