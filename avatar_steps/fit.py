@@ -438,10 +438,13 @@ def _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform):
         V, F = reference.follow(res.vertices), reference.faces
     else:
         V, F = res.vertices, body_mod.rig().faces
-    res.body_vertices = V  # refine_surface works on a copy
-    t = time.perf_counter()
-    res.body_faces = F
+    res.body_vertices, res.body_faces = V, F  # refine_surface works on a copy
+    times = {"fit_body": t_fit, "fit_freeform": 0.0, "fit_skirt": 0.0}
     if freeform > 0:
+        t = time.perf_counter()
         V = refine_surface(V, F, cameras, masks, hull, freeform, fields=fields)
+        times["fit_freeform"] = time.perf_counter() - t
+        t = time.perf_counter()
         V, F = with_layer(V, F, skirt_layer(V, F, res.body_vertices, res.joints, cameras, masks))
-    return res, V, F, {"fit_body": t_fit, "fit_freeform": time.perf_counter() - t}
+        times["fit_skirt"] = time.perf_counter() - t
+    return res, V, F, times
