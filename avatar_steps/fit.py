@@ -435,9 +435,9 @@ def _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform):
     )
     t_fit = time.perf_counter() - t
     if reference is not None and reference.map_faces is not None:
-        V, F = reference.follow(res.vertices), reference.faces
+        V, F, parts = reference.follow(res.vertices), reference.faces, reference.parts
     else:
-        V, F = res.vertices, body_mod.rig().faces
+        V, F, parts = res.vertices, body_mod.rig().faces, body_mod.rig().parts
     res.body_vertices, res.body_faces = V, F  # refine_surface works on a copy
     times = {"fit_body": t_fit, "fit_freeform": 0.0, "fit_skirt": 0.0}
     if freeform > 0:
@@ -445,6 +445,6 @@ def _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform):
         V = refine_surface(V, F, cameras, masks, hull, freeform, fields=fields)
         times["fit_freeform"] = time.perf_counter() - t
         t = time.perf_counter()
-        V, F = with_layer(V, F, skirt_layer(V, F, res.body_vertices, res.joints, cameras, masks))
+        V, F = with_layer(V, F, skirt_layer(V, F, res.body_vertices, res.joints, cameras, masks, parts))
         times["fit_skirt"] = time.perf_counter() - t
     return res, V, F, times

@@ -162,7 +162,7 @@ def tube_faces(rings: int, sectors: int = SECTORS) -> np.ndarray:
     return np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([b, d, c], -1).reshape(-1, 3)])
 
 
-def skirt_layer(V, F, body_V, joints: dict, cameras, masks) -> Layer | None:
+def skirt_layer(V, F, body_V, joints: dict, cameras, masks, parts=None) -> Layer | None:
     """The skirt layer of an avatar, or None where the silhouettes do not bridge the legs.
 
     Parameters
@@ -171,6 +171,9 @@ def skirt_layer(V, F, body_V, joints: dict, cameras, masks) -> Layer | None:
     body_V : (N, 3) the fitted body (before the free-form layer), which says where the crotch is.
     joints : the fitted body's HAnim joints (world, metres).
     cameras, masks : the views (masks (H, W) bool).
+    parts : (N,) index into :data:`avatar_steps.body.PARTS` of each vertex, or None: then only
+        the torso's and the legs' vertices are hidden inside the layer (a hand against a skirt
+        stays).
     """
     span = bridged_span(body_V, F, joints, cameras, masks)
     if span is None:
@@ -194,7 +197,13 @@ def skirt_layer(V, F, body_V, joints: dict, cameras, masks) -> Layer | None:
     nrm = np.cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]])
     if np.dot(nrm, P[t[0]] - C[len(ys) // 4]) < 0:  # outwards
         faces = faces[:, ::-1]
-    return Layer(P, faces, _hidden(V, ys, C, R))
+    hidden = _hidden(V, ys, C, R)
+    if parts is not None:
+        from avatar_steps.body import PARTS
+
+        legs = [PARTS.index(p) for p in ("torso", "l_thigh", "r_thigh", "l_shin", "r_shin", "l_foot", "r_foot")]
+        hidden &= np.isin(parts, legs)
+    return Layer(P, faces, hidden)
 
 
 def _hidden(V, ys, C, R, margin: float = 0.003) -> np.ndarray:

@@ -135,5 +135,14 @@ def test_the_legs_are_bridged_by_a_skirt_and_not_by_trousers():
     y = BV[:, 1]
     legs_in = (y > 0.5) & (y < 0.84) & (np.abs(BV[:, 0]) > 0.03)
     assert layer.hidden[legs_in].mean() > 0.95 and not layer.hidden[(y < 0.4) | (y > 0.9)].any()
+    # Labelled parts: only the torso's and the legs' vertices are hidden (a hand against a
+    # skirt stays).
+    from avatar_steps.body import PARTS
+
+    parts = np.full(len(BV), PARTS.index("l_thigh"))
+    parts[BV[:, 0] < 0] = PARTS.index("l_hand")
+    labelled = skirt.skirt_layer(BV, BF, BV, j, cams, clothed, parts)
+    assert not labelled.hidden[BV[:, 0] < 0].any()
+    assert np.array_equal(labelled.hidden[BV[:, 0] >= 0], layer.hidden[BV[:, 0] >= 0])
     V, F = skirt.with_layer(BV, BF, layer)
     assert len(V) == len(BV) + len(layer.vertices) and F.max() == len(V) - 1
