@@ -31,6 +31,12 @@ HALF_M = 0.5  # the cross-section's window about the legs' midpoint, each way
 GAP_M = 0.025  # a bridge: somewhere the bridged midpoint stands this far outside both legs
 LENGTH_M = 0.08  # and the bridge reaches this far below the crotch
 LEGS = (("l_hip", "l_knee", "l_ankle"), ("r_hip", "r_knee", "r_ankle"))
+# Views along the same axis (opposite, or within AXIS_DEG) bound a section by parallel sides: a
+# ring of 4 views 90 degrees apart gives 2 axes, a parallelogram whose corners stand off by up
+# to 41 % of a round garment's radius, and arms near the garment add ghost regions to it. On
+# the population's calibration half at 4 views the layer made 7 of 9 skirts and dresses worse.
+AXES = 3
+AXIS_DEG = 20.0
 
 
 @dataclass
@@ -162,8 +168,21 @@ def tube_faces(rings: int, sectors: int = SECTORS) -> np.ndarray:
     return np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([b, d, c], -1).reshape(-1, 3)])
 
 
+def view_axes(cameras, centre: np.ndarray, tol_deg: float = AXIS_DEG) -> int:
+    """How many distinct horizontal axes the views look along at ``centre`` (directions modulo
+    180 degrees, those within ``tol_deg`` of one another counted once)."""
+    d = np.array([np.asarray(centre, float) - c.center for c in cameras])
+    a = np.sort(np.degrees(np.arctan2(d[:, 2], d[:, 0])) % 180.0)
+    axes, first = 1, a[0]
+    for x in a[1:]:
+        if x - first > tol_deg and (a[0] + 180.0) - x > tol_deg:  # nor the first axis, turned
+            axes, first = axes + 1, x
+    return axes
+
+
 def skirt_layer(V, F, body_V, joints: dict, cameras, masks, parts=None) -> Layer | None:
-    """The skirt layer of an avatar, or None where the silhouettes do not bridge the legs.
+    """The skirt layer of an avatar, or None where the silhouettes do not bridge the legs, or
+    where the views look along fewer than ``AXES`` axes (too loose a section to shape it).
 
     Parameters
     ----------
@@ -175,6 +194,8 @@ def skirt_layer(V, F, body_V, joints: dict, cameras, masks, parts=None) -> Layer
         the torso's and the legs' vertices are hidden inside the layer (a hand against a skirt
         stays).
     """
+    if view_axes(cameras, legs_midpoint(joints, min(joints["l_hip"][1], joints["r_hip"][1]))) < AXES:
+        return None
     span = bridged_span(body_V, F, joints, cameras, masks)
     if span is None:
         return None

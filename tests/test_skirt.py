@@ -146,3 +146,13 @@ def test_the_legs_are_bridged_by_a_skirt_and_not_by_trousers():
     assert np.array_equal(labelled.hidden[BV[:, 0] >= 0], layer.hidden[BV[:, 0] >= 0])
     V, F = skirt.with_layer(BV, BF, layer)
     assert len(V) == len(BV) + len(layer.vertices) and F.max() == len(V) - 1
+
+
+def test_view_axes():
+    """Opposite views share an axis: a ring of 4 gives 2, of 6 gives 3, of 8 gives 4; 4 views
+    over half a turn give 4. The layer wants 3 (skirt.AXES)."""
+    for angles, axes in ((np.arange(4) * 90.0, 2), (np.arange(6) * 60.0, 3), (np.arange(8) * 45.0, 4)):
+        cams = turntable_cameras(angles, 3.0, 1.0, 1.0, 100, 100, 100.0)
+        assert skirt.view_axes(cams, np.zeros(3)) == axes, angles
+    assert skirt.view_axes(turntable_cameras([0, 45, 90, 135], 3.0, 1.0, 1.0, 100, 100, 100.0), np.zeros(3)) == 4
+    assert skirt.view_axes(turntable_cameras([0, 10, 190], 3.0, 1.0, 1.0, 100, 100, 100.0), np.zeros(3)) == 1
