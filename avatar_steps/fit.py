@@ -445,6 +445,6 @@ def _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform):
         V = refine_surface(V, F, cameras, masks, hull, freeform, fields=fields)
         times["fit_freeform"] = time.perf_counter() - t
         t = time.perf_counter()
-        V, F = with_layer(V, F, skirt_layer(V, F, res.body_vertices, res.joints, cameras, masks, parts))
+        V, F = with_layer(V, F, skirt_layer(V, res.body_vertices, res.joints, cameras, masks, parts))
         times["fit_skirt"] = time.perf_counter() - t
     return res, V, F, times

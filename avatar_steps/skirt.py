@@ -91,7 +91,7 @@ def crotch_height(body_V, joints: dict, slab_m: float = 0.01) -> float:
     return float(P[near, 1].min()) if near.any() else top
 
 
-def bridged_span(body_V, body_F, joints: dict, cameras, masks) -> tuple[float, float] | None:
+def bridged_span(body_V, joints: dict, cameras, masks) -> tuple[float, float] | None:
     """(y of the crotch, y of the hem) where the silhouettes bridge the legs, or None.
 
     Below the crotch (:func:`crotch_height`) the legs' midpoint is bridged while it stays
@@ -180,13 +180,13 @@ def view_axes(cameras, centre: np.ndarray, tol_deg: float = AXIS_DEG) -> int:
     return axes
 
 
-def skirt_layer(V, F, body_V, joints: dict, cameras, masks, parts=None) -> Layer | None:
+def skirt_layer(V, body_V, joints: dict, cameras, masks, parts=None) -> Layer | None:
     """The skirt layer of an avatar, or None where the silhouettes do not bridge the legs, or
     where the views look along fewer than ``AXES`` axes (too loose a section to shape it).
 
     Parameters
     ----------
-    V : (N, 3) the avatar's vertices (after the free-form layer); F : (M, 3) its faces.
+    V : (N, 3) the avatar's vertices (after the free-form layer).
     body_V : (N, 3) the fitted body (before the free-form layer), which says where the crotch is.
     joints : the fitted body's HAnim joints (world, metres).
     cameras, masks : the views (masks (H, W) bool).
@@ -196,7 +196,7 @@ def skirt_layer(V, F, body_V, joints: dict, cameras, masks, parts=None) -> Layer
     """
     if view_axes(cameras, legs_midpoint(joints, min(joints["l_hip"][1], joints["r_hip"][1]))) < AXES:
         return None
-    span = bridged_span(body_V, F, joints, cameras, masks)
+    span = bridged_span(body_V, joints, cameras, masks)
     if span is None:
         return None
     crotch, hem = span

@@ -123,11 +123,11 @@ def test_the_legs_are_bridged_by_a_skirt_and_not_by_trousers():
     cams = _cams()
     bare = reference.silhouettes(BV, BF, cams)
     clothed = reference.silhouettes(GV, GF, cams)
-    assert skirt.bridged_span(BV, BF, j, cams, bare) is None
-    crotch, hem = skirt.bridged_span(BV, BF, j, cams, clothed)
+    assert skirt.bridged_span(BV, j, cams, bare) is None
+    crotch, hem = skirt.bridged_span(BV, j, cams, clothed)
     # The hem seen from above its height: the hull reaches a little below it.
     assert abs(crotch - 0.85) < 0.01 and 0.425 < hem < 0.45, (crotch, hem)
-    layer = skirt.skirt_layer(BV, BF, BV, j, cams, clothed)
+    layer = skirt.skirt_layer(BV, BV, j, cams, clothed)
     X = layer.vertices
     r = np.hypot(X[:, 0], X[:, 2])[X[:, 1] > 0.47]  # below the hem the hull is the skirt's cone
     assert np.abs(r - 0.2).max() < 0.006, np.abs(r - 0.2).max()
@@ -141,7 +141,7 @@ def test_the_legs_are_bridged_by_a_skirt_and_not_by_trousers():
 
     parts = np.full(len(BV), PARTS.index("l_thigh"))
     parts[BV[:, 0] < 0] = PARTS.index("l_hand")
-    labelled = skirt.skirt_layer(BV, BF, BV, j, cams, clothed, parts)
+    labelled = skirt.skirt_layer(BV, BV, j, cams, clothed, parts)
     assert not labelled.hidden[BV[:, 0] < 0].any()
     assert np.array_equal(labelled.hidden[BV[:, 0] >= 0], layer.hidden[BV[:, 0] >= 0])
     V, F = skirt.with_layer(BV, BF, layer)
