@@ -3,8 +3,8 @@
 The model's own frame is Z up, -Y forward, +X the subject's left, root at the
 pelvis. The project's world is Y up with the subject facing +Z, so a model
 point ``(x, y, z)`` is the world point ``(x, z, -y)`` (:data:`MODEL_TO_WORLD`).
-The model is loaded once per process; the first load builds body-models'
-cache (~14 s), later loads take ~2 s.
+The model is loaded once per process, memory-mapped from the on-disk cache
+(:mod:`avatar_steps.cache`; the first process on a machine builds it).
 """
 
 from __future__ import annotations
@@ -41,23 +41,9 @@ HANIM_TO_BONE = {
 }
 
 # Body parts the paper divides; a vertex takes the part of its strongest bone.
-PARTS = (
-    "head",
-    "neck",
-    "torso",
-    "l_upperarm",
-    "r_upperarm",
-    "l_forearm",
-    "r_forearm",
-    "l_hand",
-    "r_hand",
-    "l_thigh",
-    "r_thigh",
-    "l_shin",
-    "r_shin",
-    "l_foot",
-    "r_foot",
-)
+PARTS = ("head", "neck", "torso") + tuple(
+    f"{side}_{p}" for p in ("upperarm", "forearm", "hand", "thigh", "shin", "foot") for side in "lr"
+)  # l_upperarm, r_upperarm, l_forearm, ..., r_foot
 
 # Parts whose detail (fingers, toes) silhouettes cannot resolve: reshaped as a whole.
 RIGID_PARTS = ("l_hand", "r_hand", "l_foot", "r_foot")
@@ -178,6 +164,9 @@ def identity(shapes, vertex_indices=None) -> dict:
     be skinned). Same numbers as the library's ``prepare_identity`` (tests/test_fit.py).
     """
     shapes = np.asarray(shapes, np.float64).reshape(-1, 6)
+    key = shapes.tobytes() if vertex_indices is None else None
+    if key in _IDENTITY:  # posing one phenotype three times (its skeleton, vertices, transforms)
+        return _IDENTITY[key]
     coeff, rest_skeleton = identity_state(shapes)
     template = np.asarray(model()._assets.template_vertices)
     rest = np.repeat(template[None], len(shapes), axis=0)
@@ -187,7 +176,17 @@ def identity(shapes, vertex_indices=None) -> dict:
     # sample as the fit's skinned sample blends it, to the last bit.
     blended = coeff.astype(np.float32) @ targets if vertex_indices is None else blend_targets(coeff, targets)
     rest[:, sel] += blended.reshape(len(shapes), -1, 3)
-    return {"rest_skeleton_transforms": rest_skeleton, "rest_vertices": rest}
+    out = {"rest_skeleton_transforms": rest_skeleton, "rest_vertices": rest}
+    if key is not None:
+        for v in out.values():
+            v.setflags(write=False)
+        if len(_IDENTITY) >= 8:
+            _IDENTITY.pop(next(iter(_IDENTITY)))
+        _IDENTITY[key] = out
+    return out
+
+
+_IDENTITY: dict = {}  # the whole mesh's identity state of the last few phenotypes (read-only)
 
 
 def blend_targets(coeff: np.ndarray, targets: np.ndarray) -> np.ndarray:

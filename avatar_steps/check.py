@@ -208,13 +208,19 @@ def _leave_one_out(cameras, own, frame: _Frame, resolution, margin_px, views):
     return rest, loo_sil, loo_hulls
 
 
-def _consistency(cameras, own, frame: _Frame, missing, h_all, resolution, margin_px, views, summary):
+def _consistency(cameras, own, frame: _Frame, missing, h_all, resolution, margin_px, views, summary, details=True):
     """Consistency, leave one out: the view whose removal explains the uncovered pixels, and how it
     disagrees (a camera, a mask lacking a part, a mask with an extra region), or views that
-    disagree with no one to blame. Returns (reasons, the hull without the culprit)."""
+    disagree with no one to blame. Returns (reasons, the hull without the culprit).
+
+    Without ``details``, the hulls of the views left out (one carve and one render per view) are
+    made only where the all-view hull leaves pixels uncovered: elsewhere no culprit can be found."""
     n = len(cameras)
-    rest, loo_sil, loo_hulls = _leave_one_out(cameras, own, frame, resolution, margin_px, views)
     worst = float(max(missing))
+    if not details and worst < EXPLAINED_MIN:
+        summary.update({"culprit": None, "uncovered_without_culprit": None})
+        return criteria.disagreement(cameras, missing, worst), h_all
+    rest, loo_sil, loo_hulls = _leave_one_out(cameras, own, frame, resolution, margin_px, views)
     # The culprit: the view whose removal leaves the others most consistent; among near ties
     # (opposite views of a 4-view set explain each other), the one whose own mask is covered.
     order = sorted(range(n), key=lambda i: (round(rest[i], 3), missing[i]))
@@ -366,11 +372,13 @@ def _pose(h_all, cameras, views, summary) -> list:
 
 # ---------------------------------------------------------------- the check
 def check_dataset(
-    cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px: int = 0, pose: bool = True
+    cameras, masks, resolution: int = CHECK_RESOLUTION, margin_px: int = 0, pose: bool = True, details: bool = True
 ) -> CheckResult:
     """Judge a set of views: ``cameras`` (list of :class:`Camera`) and their silhouettes ``masks``
     ((H, W) bool each, as the pipeline would carve them). ``margin_px`` grows the silhouettes
     before carving, as the pipeline does for a rough calibration. Pure: reads and writes no file.
+    Without ``details`` the reasons and the verdict are the same, but the per-view leave-one-out
+    figures are left out where no view's pixels go uncovered (the check after a reconstruction).
     """
     cameras, masks = list(cameras), [np.asarray(m, bool) for m in masks]
     n = len(cameras)
@@ -384,7 +392,9 @@ def check_dataset(
     reasons = _cut_by_frame(cameras, frame, h_all, views, summary)
     h_free = h_all
     if n >= MIN_VIEWS:
-        found, h_free = _consistency(cameras, own, frame, missing, h_all, resolution, margin_px, views, summary)
+        found, h_free = _consistency(
+            cameras, own, frame, missing, h_all, resolution, margin_px, views, summary, details
+        )
         reasons += found
     summary["hull_iou_min"] = float(min(v["hull_iou"] for v in views.values()))
     # The subject's axis: the consistent hull's (without the culprit, if one was found).

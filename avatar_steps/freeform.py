@@ -24,6 +24,31 @@ def mesh_laplacian(faces: np.ndarray, n: int):
     return sp.identity(n, format="csr") - sp.diags(1.0 / np.maximum(deg, 1)) @ A
 
 
+_SMOOTHNESS: dict = {}
+
+
+def _smoothness(faces: np.ndarray, n: int):
+    """``L^T L`` of the mesh's Laplacian, permuted by a fill-reducing order of its pattern, and
+    that order (SuperLU's minimum degree on ``A^T + A``), per mesh (the reference's faces are
+    the same in every fit of a process)."""
+    import hashlib
+
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    key = (n, hashlib.sha1(faces.tobytes()).hexdigest())
+    if key not in _SMOOTHNESS:
+        L = mesh_laplacian(faces, n)
+        LtL = (L.T @ L).tocsc()
+        K = (sp.identity(n, format="csc") + LtL).tocsc()
+        order = splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}).perm_c
+        perm = np.argsort(order)
+        if len(_SMOOTHNESS) >= 4:
+            _SMOOTHNESS.pop(next(iter(_SMOOTHNESS)))
+        _SMOOTHNESS[key] = (LtL[perm][:, perm].tocsc(), perm)
+    return _SMOOTHNESS[key]
+
+
 def hull_distance(occupancy: np.ndarray, origin, voxel_size: float, max_cells: int = 160):
     """Distance (metres) outside a hull, per voxel, and its gradient: for keeping points inside.
 
@@ -86,8 +111,7 @@ def refine_surface(
 
     V = np.asarray(vertices, float).copy()
     n = len(V)
-    L = mesh_laplacian(faces, n)
-    LtL = (L.T @ L).tocsc()
+    LtL, perm = _smoothness(np.ascontiguousarray(faces, np.int64), n)
     fields = silhouette_fields(masks) if fields is None else fields
     hd = hull_distance(*hull) if hull is not None else None
     for _ in range(iterations):
@@ -100,9 +124,11 @@ def refine_surface(
         # A small pull to zero keeps shells the outline never reaches (eyes, teeth) in place.
         # Symmetric positive definite: a symmetric ordering and no pivoting, 2 to 3 times faster
         # than SuperLU's default (same solution to 1e-13).
-        K = (sp.diags(moved.astype(float) + 1e-4) + laplacian * LtL).tocsc()
-        lu = splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        V += lu.solve(d * moved[:, None])
+        # The ordering is the mesh's (the pattern of K never changes), found once: the system is
+        # solved permuted, with SuperLU's natural order.
+        K = (sp.diags((moved.astype(float) + 1e-4)[perm]) + laplacian * LtL).tocsc()
+        lu = splu(K, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        V[perm] += lu.solve((d * moved[:, None])[perm])
         if hd is not None:
             dist, grad, origin, vs = hd
             out = trilinear(dist, V, origin, vs)

@@ -22,7 +22,7 @@ MIN_VIEW_IOU = 0.8
 
 def check_warnings(cams, masks, margin_px: int = 0) -> list:
     """The input check's doubtful and unusable reasons on these views, as warning dicts."""
-    res = check.check_dataset(cams, masks, check.CHECK_RESOLUTION, margin_px, pose=False)
+    res = check.check_dataset(cams, masks, check.CHECK_RESOLUTION, margin_px, pose=False, details=False)
     return [
         {"code": r.code, "severity": r.severity, "view": r.view, "message": r.message}
         for r in res.reasons

@@ -84,6 +84,29 @@ void main() {
 """
 
 
+# Mask and depth only: the camera-frame z of the front surface (the full program's out_depth).
+_DEPTH_VS = """
+#version 330
+uniform mat4 mvp;
+uniform mat4 view;
+in vec3 in_pos;
+out float v_depth;
+void main() {
+    v_depth = (view * vec4(in_pos, 1.0)).z;
+    gl_Position = mvp * vec4(in_pos, 1.0);
+}
+"""
+
+_DEPTH_FS = """
+#version 330
+in float v_depth;
+layout(location = 0) out float out_depth;
+void main() {
+    out_depth = v_depth;
+}
+"""
+
+
 @dataclass
 class Rendering:
     """What one view of a mesh gives.
@@ -135,32 +158,38 @@ class MeshRenderer:
     def __init__(self, vertices, faces, colors=None, labels=None):
         ctx = context()
         self.ctx = ctx
-        vertices = np.asarray(vertices, np.float64)
-        faces = np.asarray(faces, np.int64)
-        n = len(vertices)
-        if colors is None:
-            colors = np.ones((n, 3))
-        colors = np.asarray(colors)
+        self._vertices = np.asarray(vertices, np.float64)
+        self._faces = np.asarray(faces, np.int64)
+        self._colors, self._labels = colors, labels
+        self._pos = ctx.buffer(self._vertices.astype("f4").tobytes())
+        self._ibo = ctx.buffer(self._faces.astype("i4").tobytes())
+        self._vbo = []
+        self.vao = None  # the full program's, made on the first render that needs more than depth
+        self.lean_prog = _program(ctx, "depth", _DEPTH_VS, _DEPTH_FS)
+        self.lean_vao = ctx.vertex_array(
+            self.lean_prog, [(self._pos, "3f", "in_pos")], index_buffer=self._ibo, index_element_size=4
+        )
+
+    def _full(self):
+        ctx, n = self.ctx, len(self._vertices)
+        colors = np.ones((n, 3)) if self._colors is None else np.asarray(self._colors)
         if colors.dtype == np.uint8:
             colors = colors / 255.0
-        if labels is None:
-            labels = np.full(n, -1)
-        normals = vertex_normals(vertices, faces)
+        labels = np.full(n, -1) if self._labels is None else self._labels
+        normals = vertex_normals(self._vertices, self._faces)
         self._vbo = [
-            ctx.buffer(vertices.astype("f4").tobytes()),
             ctx.buffer(normals.astype("f4").tobytes()),
             ctx.buffer(np.asarray(colors, "f4").tobytes()),
             ctx.buffer(np.asarray(labels, "i4").tobytes()),
         ]
-        self._ibo = ctx.buffer(faces.astype("i4").tobytes())
         self.prog = _program(ctx, "mesh", _MESH_VS, _MESH_FS)
         self.vao = ctx.vertex_array(
             self.prog,
             [
-                (self._vbo[0], "3f", "in_pos"),
-                (self._vbo[1], "3f", "in_normal"),
-                (self._vbo[2], "3f", "in_color"),
-                (self._vbo[3], "i", "in_label"),
+                (self._pos, "3f", "in_pos"),
+                (self._vbo[0], "3f", "in_normal"),
+                (self._vbo[1], "3f", "in_color"),
+                (self._vbo[2], "i", "in_label"),
             ],
             index_buffer=self._ibo,
             index_element_size=4,
@@ -173,6 +202,10 @@ class MeshRenderer:
         GL texture back costs more than drawing the mesh, so callers ask only for what they use.
         """
         need = set(need) if need is not None else {"rgb", "mask", "depth", "label", "face"}
+        if need <= {"mask", "depth"}:
+            return self._render_depth(cam, "depth" in need)
+        if self.vao is None:
+            self._full()
         ctx = self.ctx
         w, h = cam.width, cam.height
         fbo = _framebuffer(ctx, w, h)
@@ -212,10 +245,35 @@ class MeshRenderer:
             out.face = (face - 1).astype(np.int32)
         return out
 
+    def _render_depth(self, cam: Camera, depth: bool) -> Rendering:
+        """The mask and depth alone, by a program with one float output (half the time of the
+        full program's four on llvmpipe). The background clears to 0: every covered pixel lies
+        beyond the near plane, so its camera-frame z is above 0."""
+        ctx = self.ctx
+        fbo = _framebuffer(ctx, cam.width, cam.height, lean=True)
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(ctx.DEPTH_TEST)
+        ctx.disable(ctx.CULL_FACE)
+        ctx.disable(ctx.BLEND)
+        view = cam.gl_view()
+        self.lean_prog["mvp"].write((cam.gl_projection() @ view).T.astype("f4").tobytes())
+        self.lean_prog["view"].write(view.T.astype("f4").tobytes())
+        self.lean_vao.render()
+        z = np.frombuffer(fbo.color_attachments[0].read(), np.float32).reshape(cam.height, cam.width)[::-1]
+        mask = np.ascontiguousarray(z > 0)
+        if depth:
+            z = np.ascontiguousarray(z)  # a copy: the buffer read back is read-only
+            z[~mask] = np.inf
+        return Rendering(None, mask, z if depth else None, None, None)
+
     def release(self):
-        self.vao.release()
+        self.lean_vao.release()
+        if self.vao is not None:
+            self.vao.release()
         for b in self._vbo:
             b.release()
+        self._pos.release()
         self._ibo.release()
 
 
@@ -229,8 +287,12 @@ def _program(ctx, key, vs, fs):
     return _PROGRAMS[key]
 
 
-def _framebuffer(ctx, w, h):
-    key = (w, h)
+def _framebuffer(ctx, w, h, lean=False):
+    key = (w, h, lean)
+    if lean and key not in _FBOS:
+        _FBOS[key] = ctx.framebuffer(
+            color_attachments=[ctx.texture((w, h), 1, dtype="f4")], depth_attachment=ctx.depth_renderbuffer((w, h))
+        )
     if key not in _FBOS:
         _FBOS[key] = ctx.framebuffer(
             color_attachments=[

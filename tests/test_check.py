@@ -138,3 +138,20 @@ def test_cli_check_exit_status_and_json(wolf, tmp_path):
     rc, stdout, stderr = run_cli("check", tmp_path / "nothing")
     assert rc == 2 and stdout == "" and len(stderr.strip().splitlines()) == 1
     assert stderr.startswith("error: ") and "nothing" in stderr
+
+
+def test_without_details_the_reasons_are_the_same(wolf, wolf_views, tmp_path):
+    """The check after a reconstruction skips the leave-one-out hulls where no pixel goes
+    uncovered; its reasons and verdict are the full check's, on a good and a damaged set."""
+    cams, masks, _ = wolf_views
+    good = check.check_dataset(cams, masks, details=False)
+    assert good.verdict == "good" and _blocking(good) == [] and "loo_iou" not in good.views[cams[0].id]
+    d = _damaged(wolf, tmp_path, lambda d: damage.paint_out_parts(d, "view_00"))
+    full = check.check_folder(d)
+    ds = check.dataset.Dataset(d)
+    stubs = check.dataset.view_stubs(ds)
+    m = check.dataset.segment_views(ds, stubs, check.dataset.segment_params(None))
+    c, _ = check.dataset.dataset_cameras(ds, m)
+    lean = check.check_dataset(c, m, details=False)
+    assert lean.verdict == full.verdict == "unusable"
+    assert [(r.code, r.view, r.value) for r in lean.reasons] == [(r.code, r.view, r.value) for r in full.reasons]

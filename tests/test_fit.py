@@ -20,6 +20,39 @@ def test_fast_identity_matches_the_library():
     assert np.abs(body.forward(p, skeleton=True) - np.asarray(m.forward_skeleton(**p))).max() < 1e-6
 
 
+def test_identity_is_kept_per_phenotype_read_only():
+    """The whole mesh's identity state is computed once per phenotype (posing calls it three
+    times) and handed out read-only, so that no caller can change another's."""
+    shape = np.array([[0.3, 0.6, 0.5, 0.4, 0.7, 0.5]])
+    a = body.identity(shape)
+    b = body.identity(shape.copy())
+    assert a is b and not a["rest_vertices"].flags.writeable
+    body._IDENTITY.clear()
+    c = body.identity(shape)
+    assert c is not a and np.array_equal(c["rest_vertices"], a["rest_vertices"])
+
+
+def test_the_smoothness_solve_is_the_direct_one():
+    """The free-form layer solves its system permuted by a fill-reducing order found once per
+    mesh; the offsets are those of a direct sparse solve."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    ref = reference.make_reference()
+    n = len(ref.vertices)
+    LtL, perm = freeform._smoothness(np.ascontiguousarray(ref.faces, np.int64), n)
+    assert sorted(perm.tolist()) == list(range(n))
+    w = (np.random.default_rng(1).random(n) < 0.1) + 1e-4
+    rhs = np.random.default_rng(2).normal(size=(n, 3))
+    L = freeform.mesh_laplacian(ref.faces, n)
+    want = spsolve((sp.diags(w) + 30.0 * (L.T @ L)).tocsc(), rhs)
+    from scipy.sparse.linalg import splu
+
+    got = np.empty_like(rhs)
+    got[perm] = splu((sp.diags(w[perm]) + 30.0 * LtL).tocsc(), permc_spec="NATURAL").solve(rhs[perm])
+    assert np.abs(got - want).max() < 1e-9 * np.abs(want).max()
+
+
 def _start(cams, masks, res=128):
     h = hull.visual_hull(cams, masks, res)
     sl = slicing.track_blobs(slicing.slice_volume(h.occupancy, h.grid), h.grid.voxel_size)

@@ -113,3 +113,19 @@ def test_renderings_are_consistent(wolf_aligned, wolf_views):
         assert (wolf_aligned.parts[vid] == v.part[on]).mean() > 0.97
         _, z = c.project(wolf_aligned.vertices[vid])
         assert np.median(np.abs(z - v.depth[on])) < 0.01
+
+
+def test_the_lean_render_is_the_full_ones_mask_and_depth(wolf_aligned, wolf_views):
+    """Mask and depth alone come from a one-output program: the same pixels and depths as the
+    full program's."""
+    from avatar_steps.render import MeshRenderer
+
+    cams, _, _ = wolf_views
+    r = MeshRenderer(wolf_aligned.vertices, wolf_aligned.faces)
+    for c in cams[:3]:
+        full = r.render(c, shade=False)
+        lean = r.render(c, shade=False, need=("depth",))
+        assert lean.mask.sum() > 1000 and np.array_equal(lean.mask, full.mask)
+        assert np.array_equal(lean.depth, full.depth) and lean.face is None
+        assert np.array_equal(r.render(c, shade=False, need=("mask",)).mask, full.mask)
+    r.release()
