@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from avatar_steps import untrusted
+from avatar_steps import ply, untrusted
 from avatar_steps.cameras import Camera
 from avatar_steps.errors import InputError, require
 
@@ -135,23 +135,11 @@ def write_jpeg(path, image: np.ndarray, quality: int = 90) -> None:
 
 
 def write_ply(path, vertices, faces=None, colors=None, vertex_attributes=None) -> None:
-    """Write a mesh (or point cloud) as binary PLY through trimesh.
+    """Write a triangle mesh (or, without faces, a point cloud) as binary PLY (:func:`avatar_steps.ply.encode`).
 
     ``colors`` is (N, 3) uint8 RGB; ``vertex_attributes`` extra per-vertex arrays.
     """
-    import trimesh
-
-    if faces is None:
-        obj = trimesh.PointCloud(np.asarray(vertices), colors=colors)
-    else:
-        obj = trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False)
-        if colors is not None:
-            obj.visual.vertex_colors = np.hstack(
-                [np.asarray(colors, np.uint8), np.full((len(colors), 1), 255, np.uint8)]
-            )
-        for k, v in (vertex_attributes or {}).items():
-            obj.vertex_attributes[k] = np.asarray(v)
-    data = obj.export(file_type="ply")
+    data = ply.encode(vertices, faces, colors, vertex_attributes)
     with atomic_path(path) as tmp:
         _write_bytes(tmp, data, path, "a PLY mesh")
 
@@ -378,18 +366,19 @@ def read_hull(path):
 def read_mesh(path, field="mesh"):
     """Load a PLY mesh: (vertices (N, 3), faces (F, 3), colors (N, 3) uint8 or None, attributes).
 
-    ``attributes`` holds the extra per-vertex PLY properties (e.g. ``part``).
+    ``attributes`` holds the extra per-vertex PLY properties (e.g. ``part``). The layout the
+    project writes is unpacked by NumPy (:func:`avatar_steps.ply.decode`), any other by trimesh.
     """
-    import trimesh
-
     path = Path(path)
     try:
         require(path.is_file(), path, field, "an existing PLY mesh")
         size = path.stat().st_size
         require(size <= MAX_MESH_BYTES, path, field, f"a PLY file of at most {untrusted.size_text(MAX_MESH_BYTES)}")
-        m = trimesh.load(path, process=False, force="mesh")
-        V = np.asarray(m.vertices, np.float64)
-        F = np.asarray(m.faces, np.int64)
+        data = path.read_bytes()
+        got = ply.decode(data)
+        if got is None:
+            got = _read_mesh_trimesh(path)
+        V, F, colors, attrs = got
     except InputError:
         raise
     except Exception:
@@ -398,14 +387,25 @@ def read_mesh(path, field="mesh"):
     require(V.shape[1:] == (3,) and F.shape[1:] == (3,), path, field, "a triangle mesh (3D vertices)")
     require(bool(np.all(np.isfinite(V))), path, "vertices", "finite coordinates (found NaN or infinity)")
     require(F.min() >= 0 and F.max() < len(V), path, "faces", f"vertex indices from 0 to {len(V) - 1}")
+    for name, a in attrs.items():
+        require(len(a) == len(V), path, name, f"one value per vertex ({len(V)})")
+    return V, F, colors, attrs
+
+
+def _read_mesh_trimesh(path: Path):
+    import trimesh
+
+    m = trimesh.load(path, process=False, force="mesh")
+    V = np.asarray(m.vertices, np.float64)
+    F = np.asarray(m.faces, np.int64)
     colors = None
     if getattr(m.visual, "kind", None) == "vertex":
         colors = np.asarray(m.visual.vertex_colors)[:, :3].astype(np.uint8)
     attrs = {}
     raw = m.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
-    if raw is not None and raw.dtype.names:
-        for name in raw.dtype.names:
-            if name not in ("x", "y", "z", "red", "green", "blue", "alpha"):
-                attrs[name] = np.asarray(raw[name]).ravel()
-                require(len(attrs[name]) == len(V), path, name, f"one value per vertex ({len(V)})")
+    # A structured array from a binary file, a dict of columns from an ASCII one.
+    names = (raw.dtype.names or ()) if hasattr(raw, "dtype") else tuple(raw) if isinstance(raw, dict) else ()
+    for name in names:
+        if name not in ("x", "y", "z", "red", "green", "blue", "alpha"):
+            attrs[name] = np.asarray(raw[name]).ravel()
     return V, F, colors, attrs

@@ -20,7 +20,7 @@ def levenberg_marquardt(
     from scipy.linalg import cho_factor, cho_solve
 
     x = np.clip(np.asarray(x0, float), lower, upper)
-    r, J = evaluate(x, True)
+    r, J = evaluate(x, max_iterations > 0)  # no iteration: the cost alone (the sides check's)
     cost = 0.5 * float(np.sum(huber_loss(r, huber)))
     costs, evaluations, lam = [cost], 1, 1e-3
     for it in range(max_iterations):

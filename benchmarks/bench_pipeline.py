@@ -3,8 +3,9 @@
 On wolf (rendered, 8 views of 256x512) or on any dataset folder (``--dataset DIR``):
 
 * **cold**: a fresh ``python -m avatar_steps reconstruct`` process, its wall time from start to
-  exit: the imports, the body model's load (from the on-disk cache once a machine has it), the
-  GL context, the work and the writing of the run folder; the evaluation against ground truth
+  exit: the imports (modules compiled once into ``__pycache__``, Python's default, even where
+  the environment sets ``PYTHONDONTWRITEBYTECODE``), the body model's load (from the on-disk
+  cache once a machine has it), the GL context, the work and the writing of the run folder; the evaluation against ground truth
   is excluded (the process reads a copy of the dataset without ``gt/``); the texture bake is off
   unless ``--texture-size`` asks for it. Median of ``--cold-runs`` processes, after one that
   fills the on-disk cache.
@@ -73,11 +74,14 @@ def cold_runs(ds: Path, tmp: Path, method: str, args) -> tuple[list, dict]:
     if args.views:
         cmd += ["--views", str(args.views)]
     walls, timings = [], {}
+    # Python's default: modules compiled once into __pycache__ (an environment that turns it off,
+    # as PYTHONDONTWRITEBYTECODE does, recompiles every module in every process: 0.1 to 0.2 s).
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     for i in range(args.cold_runs + 1):
         out = tmp / f"cold_{method}_{i}"
         cmd[5] = str(out)
         t = time.perf_counter()
-        p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+        p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=env)
         wall = time.perf_counter() - t
         if p.returncode:
             raise SystemExit(f"reconstruct failed ({p.returncode}): {p.stderr.strip()}")

@@ -489,3 +489,33 @@ def test_files_found_by_id_or_image_name(tmp_path):
     assert _find(tmp_path, sv) == tmp_path / "img.jpg.png"
     (tmp_path / "img.png").write_bytes(b"")  # the view id first
     assert _find(tmp_path, sv) == tmp_path / "img.png"
+
+
+def test_ply_bytes_and_arrays_are_trimeshs(tmp_path):
+    """The project's PLY layout is packed by NumPy into the bytes trimesh wrote (the synthetic
+    sets' digests are pinned) and unpacked into the arrays trimesh reads; any other PLY (ASCII,
+    quads) is read by trimesh."""
+    import trimesh
+
+    from avatar_steps import io, ply
+
+    rng = np.random.default_rng(3)
+    V, F = rng.random((50, 3)), rng.integers(0, 50, (80, 3))
+    C, part = rng.integers(0, 256, (50, 3)).astype(np.uint8), rng.integers(-1, 15, 50).astype(np.int32)
+    m = trimesh.Trimesh(V, F, process=False)
+    assert ply.encode(V, F) == m.export(file_type="ply")
+    m.visual.vertex_colors = np.hstack([C, np.full((50, 1), 255, np.uint8)])
+    m.vertex_attributes["part"] = part
+    assert ply.encode(V, F, C, {"part": part}) == m.export(file_type="ply")
+    io.write_ply(tmp_path / "a.ply", V, F, colors=C, vertex_attributes={"part": part})
+    v, f, c, a = io.read_mesh(tmp_path / "a.ply")
+    assert np.array_equal(v, V.astype(np.float32)) and np.array_equal(f, F) and np.array_equal(c, C)
+    assert a.keys() == {"part"} and np.array_equal(a["part"], part)
+    # ASCII and a quad: not the layout, read by trimesh (the quad split in two).
+    (tmp_path / "q.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n"
+    )
+    assert ply.decode((tmp_path / "q.ply").read_bytes()) is None
+    v, f, c, a = io.read_mesh(tmp_path / "q.ply")
+    assert v.shape == (4, 3) and f.shape == (2, 3) and c is None
