@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from avatar_steps import body as body_mod
 from avatar_steps import facing, fit, mapping
@@ -116,6 +115,8 @@ def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_d
     posed = _start_body(float(arms_deg))
     J = body_mod.hanim_joints(posed.transforms, posed.vertices)
     scale = height / float(J["head_top"][1] - posed.vertices[:, 1].min())
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial is 0.2 s of every start-up
+
     R = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()
     foot = posed.vertices[:, 1].min()
     root = np.array([J["HumanoidRoot"][0], foot, J["HumanoidRoot"][2]])

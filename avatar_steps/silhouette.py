@@ -163,7 +163,6 @@ def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15
     """Keep the largest 8-connected component (and those at least ``keep_fraction`` of it);
     fill holes under ``hole_px`` pixels."""
     import cv2
-    from skimage.morphology import remove_small_holes
 
     n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
     if n <= 1:
@@ -173,7 +172,12 @@ def clean_mask(mask: np.ndarray, hole_px: int = 300, keep_fraction: float = 0.15
     keep[0] = False  # label 0: the background
     out = keep[lab]
     if hole_px > 0:
-        out = remove_small_holes(out, max_size=hole_px)
+        # scikit-image's remove_small_holes (4-connected background pieces of at most hole_px
+        # pixels, border or not), by OpenCV: importing skimage.morphology costs 0.1 to 0.5 s.
+        _, lab, stats, _ = cv2.connectedComponentsWithStats((~out).astype(np.uint8), connectivity=4)
+        small = stats[:, cv2.CC_STAT_AREA] <= hole_px
+        small[0] = False  # label 0: the silhouette itself
+        out = out | small[lab]
     return out
 
 

@@ -106,3 +106,22 @@ def test_shadow_touching_the_feet_stays_background():
     img[185:200, 120:170] *= 0.85  # a soft shadow on the floor beside the feet
     m = segment(_noisy(img, 1.5, 5), _noisy(plate, 1.5, 6), SegmentParams())
     assert not m[188:200, 125:170].any()
+
+
+def test_hole_filling_is_scikit_images():
+    """clean_mask fills holes as skimage.morphology.remove_small_holes does (4-connected
+    background pieces of at most hole_px pixels, border ones included), by OpenCV."""
+    import cv2
+    from skimage.morphology import remove_small_holes
+
+    from avatar_steps.silhouette import clean_mask
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        m = cv2.GaussianBlur(rng.random((120, 90)).astype(np.float32), (0, 0), 2.0) > 0.5
+        m[10:100, 20:70] = True
+        m[rng.integers(12, 98, 40), rng.integers(22, 68, 40)] = False  # pin-holes
+        for hole_px in (0, 5, 300):
+            want = clean_mask(m, 0, 0.0)
+            want = remove_small_holes(want, max_size=hole_px) if hole_px else want
+            assert np.array_equal(clean_mask(m, hole_px, 0.0), want)
