@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from avatar_steps import cache
 from avatar_steps.io import REPO_ROOT
 
 MODEL_TO_WORLD = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
@@ -90,11 +91,11 @@ def model():
     on a machine), the shape targets (100 MB) left mapped rather than copied."""
     import dataclasses
 
+    cache.anny_io()  # body-models imported without its download stack
     from body_models.anny import _model as anny_model
     from body_models.anny.numpy import ANNY
 
     path = anny_model_path()
-    from avatar_steps import cache
 
     assets = cache.anny_assets(path)
     blendshapes = assets.blendshapes

@@ -71,13 +71,47 @@ def store(name: str, digest: str, arrays: dict) -> bool:
         return (final / COMPLETE).is_file()
 
 
+@lru_cache(maxsize=1)
+def anny_io():
+    """body-models' Anny loader module, imported without importing huggingface_hub.
+
+    body-models imports huggingface_hub (and its HTTP stack) for downloads it never makes here:
+    0.1 to 0.15 s of every process that uses the body model. While the library is imported, a
+    stand-in module offers the one name it takes (``hf_hub_download``, which imports the real
+    library if ever called); it is removed from ``sys.modules`` right after, so that any later
+    ``import huggingface_hub`` gets the real one."""
+    import sys
+    import types
+
+    if "body_models" in sys.modules or "huggingface_hub" in sys.modules:
+        from body_models.anny import _io
+
+        return _io
+
+    def hf_hub_download(*args, **kwargs):
+        import importlib
+
+        return importlib.import_module("huggingface_hub").hf_hub_download(*args, **kwargs)
+
+    stub = types.ModuleType("huggingface_hub")
+    stub.hf_hub_download = hf_hub_download
+    sys.modules["huggingface_hub"] = stub
+    try:
+        from body_models.anny import _io
+        from body_models.anny import numpy as _  # noqa: F401 - the model class, under the stand-in too
+    finally:
+        if sys.modules.get("huggingface_hub") is stub:
+            del sys.modules["huggingface_hub"]
+    return _io
+
+
 @lru_cache(maxsize=4)
 def anny_digest(path: Path) -> str:
     """The body model data's key: body-models' version and that library's own digest of the
     data files it reads (the mesh, the rig, the shape targets)."""
     from importlib.metadata import version
 
-    from body_models.anny import _io
+    _io = anny_io()
 
     return key(version("body-models"), _io._cache_file_stem(Path(path), "default", True, True))
 
@@ -87,9 +121,9 @@ def anny_assets(path: Path):
     the library's version and its own digest of the data files)."""
     import dataclasses
 
+    _io = anny_io()
     from body_models._common.kinematics import KinematicTree
     from body_models._common.skinning import CompactSkinning
-    from body_models.anny import _io
 
     digest = anny_digest(path)
     arrays = load("anny", digest)

@@ -90,6 +90,22 @@ def test_reference_cache_gives_the_same_reference_without_open3d(tmp_path):
     assert len(a["f"]) == 3000
 
 
+def test_the_body_model_loads_without_the_download_stack():
+    """body-models is imported without huggingface_hub (its downloads are never made here), and
+    a later import of huggingface_hub still gets the real library."""
+    code = (
+        "import sys\n"
+        "from avatar_steps import body\n"
+        "body.model()\n"
+        "print('huggingface_hub' in sys.modules)\n"
+        "import huggingface_hub\n"
+        "print(hasattr(huggingface_hub, 'HfApi'))\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["False", "True"]
+
+
 @pytest.fixture(scope="module")
 def skinned():
     from avatar_steps import fit
