@@ -5,10 +5,12 @@ On wolf (rendered, 8 views of 256x512) or on any dataset folder (``--dataset DIR
 * **cold**: a fresh ``python -m avatar_steps reconstruct`` process, its wall time from start to
   exit: the imports (modules compiled once into ``__pycache__``, Python's default, even where
   the environment sets ``PYTHONDONTWRITEBYTECODE``), the body model's load (from the on-disk
-  cache once a machine has it), the GL context, the work and the writing of the run folder; the evaluation against ground truth
-  is excluded (the process reads a copy of the dataset without ``gt/``); the texture bake is off
-  unless ``--texture-size`` asks for it. Median of ``--cold-runs`` processes, after one that
-  fills the on-disk cache.
+  cache once a machine has it), the GL context, the work and the writing of the run folder; the evaluation is
+  excluded: the process reads a copy of the dataset without ``gt/``, and the time of the metrics
+  it still computes (the avatar's silhouette IoU and colour PSNR against the input views,
+  ``timings_s.evaluate``) is subtracted (the wall time with them is printed too); the texture
+  bake is off unless ``--texture-size`` asks for it. Median of ``--cold-runs`` processes, after
+  one that fills the on-disk cache.
 * **warm**: :func:`avatar_steps.pipeline.run_pipeline` (what ``reconstruct`` runs, without the
   files and the texture) repeated in this process after a first run: the median of
   ``--repeats`` runs, per stage, with the peak memory (tracemalloc, Python and NumPy allocations)
@@ -85,9 +87,9 @@ def cold_runs(ds: Path, tmp: Path, method: str, args) -> tuple[list, dict]:
         wall = time.perf_counter() - t
         if p.returncode:
             raise SystemExit(f"reconstruct failed ({p.returncode}): {p.stderr.strip()}")
-        if i:  # the first fills the on-disk cache (once per machine)
-            walls.append(wall)
         timings = json.loads((out / "metrics.json").read_text())["timings_s"]
+        if i:  # the first fills the on-disk cache (once per machine)
+            walls.append((wall, timings.get("evaluate", 0.0)))
     return walls, timings
 
 
@@ -135,17 +137,22 @@ def main():
         total = float(np.median([r[0] for r in runs]))
         stages = {k: float(np.median([r[1].get(k, 0.0) for r in runs])) for k in runs[0][1]}
         walls, cold_t = cold_runs(inputs, tmp, method, args) if args.cold_runs else ([], {})
-        cold = float(np.median(walls)) if walls else float("nan")
+        cold = float(np.median([w for w, _ in walls])) if walls else float("nan")
+        # The metrics a run without ground truth still computes (the avatar's silhouette IoU
+        # and colour PSNR against the input views) are evaluation: their time is left out.
+        cold_work = float(np.median([w - e for w, e in walls])) if walls else float("nan")
         print(
             f"\n{method}: whole avatar {total * 1000:.0f} ms warm (median of {args.repeats} runs in one process; "
             f"its first run {first:.2f} s); peak traced memory {peak / 2**20:.0f} MiB"
         )
         if walls:
-            work = sum(v for k, v in cold_t.items() if k != "evaluate")
+            work = sum(v for k, v in cold_t.items() if k not in ("evaluate", "write"))
             print(
-                f"  cold reconstruct process {cold:.2f} s (median of {len(walls)}: "
-                f"{', '.join(f'{w:.2f}' for w in walls)}; texture size {args.texture_size}, no evaluation), "
-                f"of which the stages {work:.2f} s and the start-up (imports, loads) {cold - work:.2f} s"
+                f"  cold reconstruct process {cold_work:.2f} s without its evaluation (median of {len(walls)}: "
+                f"{', '.join(f'{w - e:.2f}' for w, e in walls)}; texture size {args.texture_size}; with the "
+                f"image metrics {cold:.2f} s), of which the stages {work:.2f} s, writing "
+                f"{cold_t.get('write', 0.0):.2f} s and the rest (imports, loads, the input check) "
+                f"{cold_work - work - cold_t.get('write', 0.0):.2f} s"
             )
         for k, v in stages.items():
             print(f"  {k:18s} {v * 1000:8.1f} ms   cold process: {cold_t.get(k, float('nan')) * 1000:8.1f} ms")
@@ -153,7 +160,8 @@ def main():
         rows += [
             {"method": method, "stage": "total", "median_s": total},
             {"method": method, "stage": "first_run_in_process", "median_s": first},
-            {"method": method, "stage": "cold_process", "median_s": cold},
+            {"method": method, "stage": "cold_process", "median_s": cold_work},
+            {"method": method, "stage": "cold_process_with_image_metrics", "median_s": cold},
             {"method": method, "stage": "peak_traced_mib", "median_s": peak / 2**20},
         ]
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
