@@ -62,6 +62,23 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 
     return np.einsum("nk,nkd->nd", w, tri[f])
 
 
+_TRUTH_SAMPLES: dict = {}
+
+
+def _truth_samples(vertices, faces, n: int, seed: int) -> np.ndarray:
+    """:func:`sample_surface` of the truth, kept for the last truth: an evaluation measures up
+    to seven surfaces of a run against the same ground truth, with the same samples."""
+    import hashlib
+
+    V, F = np.ascontiguousarray(vertices, np.float64), np.ascontiguousarray(faces, np.int64)
+    key = (hashlib.sha1(V.tobytes() + F.tobytes()).hexdigest(), n, seed)
+    if key not in _TRUTH_SAMPLES:
+        _TRUTH_SAMPLES.clear()
+        _TRUTH_SAMPLES[key] = sample_surface(V, F, n, seed)
+        _TRUTH_SAMPLES[key].setflags(write=False)
+    return _TRUTH_SAMPLES[key]
+
+
 def distance_to(vertices, faces, points) -> np.ndarray:
     """(n,) float64: each point's exact distance (metres) to the mesh's nearest triangle, with Open3D."""
     import open3d as o3d
@@ -84,7 +101,7 @@ def surface_metrics(
     the harmonic mean of the shares within ``threshold`` each way.
     """
     a = sample_surface(vertices, faces, n, seed)
-    b = sample_surface(truth_vertices, truth_faces, n, seed + 1)
+    b = _truth_samples(truth_vertices, truth_faces, n, seed + 1)
     d_ab = distance_to(truth_vertices, truth_faces, a)  # mesh -> truth (precision)
     d_ba = distance_to(vertices, faces, b)  # truth -> mesh (recall)
     d = np.concatenate([d_ab, d_ba])

@@ -36,11 +36,9 @@ def hull_metrics(ds: Dataset, occ, origin, vs) -> dict:
     gt_mesh = ds.root / "gt" / "mesh.ply"
     if not gt_mesh.is_file():
         return {}
-    import trimesh  # lazily: 0.3 s of start-up that only an evaluation needs
-
-    m = trimesh.load(gt_mesh, process=False)
+    gv, gf, _, _ = io.read_mesh(gt_mesh, field="ground truth")
     grid = hull_mod.Grid(np.asarray(origin), float(vs), occ.shape)
-    truth = evaluate.voxelize_mesh(m.vertices, m.faces, grid)
+    truth = evaluate.voxelize_mesh(gv, gf, grid)
     return evaluate.hull_scores(occ, truth)
 
 
