@@ -206,23 +206,13 @@ class MeshRenderer:
             return self._render_depth(cam, "depth" in need)
         if self.vao is None:
             self._full()
-        ctx = self.ctx
         w, h = cam.width, cam.height
-        fbo = _framebuffer(ctx, w, h)
-        fbo.use()
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        fbo = self._begin(_framebuffer(self.ctx, w, h), self.prog, cam)
         # glClear with float values is undefined on integer attachments: zero them explicitly.
         zeros = np.zeros((h, w), np.int32).tobytes()
         if "label" in need:
             fbo.color_attachments[1].write(zeros)
         fbo.color_attachments[2].write(zeros)
-        ctx.enable(ctx.DEPTH_TEST)
-        ctx.disable(ctx.CULL_FACE)
-        ctx.disable(ctx.BLEND)
-        view = cam.gl_view()
-        mvp = cam.gl_projection() @ view
-        self.prog["mvp"].write(mvp.T.astype("f4").tobytes())
-        self.prog["view"].write(view.T.astype("f4").tobytes())
         ld = np.asarray(light_dir, float)
         self.prog["light_dir"].value = tuple(ld / np.linalg.norm(ld))
         self.prog["ambient"].value = float(ambient)
@@ -245,20 +235,24 @@ class MeshRenderer:
             out.face = (face - 1).astype(np.int32)
         return out
 
-    def _render_depth(self, cam: Camera, depth: bool) -> Rendering:
-        """The mask and depth alone, by a program with one float output (half the time of the
-        full program's four on llvmpipe). The background clears to 0: every covered pixel lies
-        beyond the near plane, so its camera-frame z is above 0."""
+    def _begin(self, fbo, prog, cam: Camera):
+        """Bind and clear ``fbo``, set the draw state and ``prog``'s camera matrices; returns fbo."""
         ctx = self.ctx
-        fbo = _framebuffer(ctx, cam.width, cam.height, lean=True)
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(ctx.DEPTH_TEST)
         ctx.disable(ctx.CULL_FACE)
         ctx.disable(ctx.BLEND)
         view = cam.gl_view()
-        self.lean_prog["mvp"].write((cam.gl_projection() @ view).T.astype("f4").tobytes())
-        self.lean_prog["view"].write(view.T.astype("f4").tobytes())
+        prog["mvp"].write((cam.gl_projection() @ view).T.astype("f4").tobytes())
+        prog["view"].write(view.T.astype("f4").tobytes())
+        return fbo
+
+    def _render_depth(self, cam: Camera, depth: bool) -> Rendering:
+        """The mask and depth alone, by a program with one float output (half the time of the
+        full program's four on llvmpipe). The background clears to 0: every covered pixel lies
+        beyond the near plane, so its camera-frame z is above 0."""
+        fbo = self._begin(_framebuffer(self.ctx, cam.width, cam.height, lean=True), self.lean_prog, cam)
         self.lean_vao.render()
         z = np.frombuffer(fbo.color_attachments[0].read(), np.float32).reshape(cam.height, cam.width)[::-1]
         mask = np.ascontiguousarray(z > 0)
