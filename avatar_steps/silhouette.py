@@ -67,27 +67,41 @@ def match_exposure(image: np.ndarray, plate: np.ndarray) -> np.ndarray:
     return np.clip(plate.astype(np.float32) * gain, 0, 255).astype(np.uint8)
 
 
-def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: float = 0.5) -> np.ndarray:
+def lab_difference(image: np.ndarray, plate: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32: image minus plate in OpenCV's 8-bit CIELAB (L in 0..255), made once per
+    view for both tests."""
+    import cv2
+
+    return cv2.subtract(
+        cv2.cvtColor(image, cv2.COLOR_RGB2LAB), cv2.cvtColor(plate, cv2.COLOR_RGB2LAB), dtype=cv2.CV_32F
+    )
+
+
+def _weigh_lightness(dl: np.ndarray, lightness_weight: float) -> None:
+    """The L plane in Lab units (8-bit Lab stores 0..100 as 0..255), a darkening weighted down."""
+    dl *= (100.0 / 255.0) * np.where(dl < 0, lightness_weight, 1.0)
+
+
+def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: float = 0.5, lab=None) -> np.ndarray:
     """Per-pixel difference (H, W) float32 of two RGB uint8 images in weighted CIELAB.
 
     Only a darkening is down-weighted by ``lightness_weight``: shading and shadows darken the
     background, they never brighten it, so a pixel brighter than its plate counts fully.
+    ``lab``: their :func:`lab_difference`, when the caller has it.
     """
     import cv2
 
-    a = cv2.cvtColor(image, cv2.COLOR_RGB2LAB)
-    b = cv2.cvtColor(plate, cv2.COLOR_RGB2LAB)
+    lab = lab_difference(image, plate) if lab is None else lab
     # Channel planes (contiguous: several times faster than strided channel arithmetic).
-    dl, da, db = (cv2.subtract(x, y, dtype=cv2.CV_32F) for x, y in zip(cv2.split(a), cv2.split(b)))
-    # 8-bit Lab stores L in 0..255 for 0..100; rescale so that all three channels are Lab units.
-    dl *= (100.0 / 255.0) * np.where(dl < 0, lightness_weight, 1.0)
+    dl, da, db = cv2.split(lab)
+    _weigh_lightness(dl, lightness_weight)
     d2 = dl * dl
     d2 += da * da
     d2 += db * db
     return np.sqrt(d2, out=d2)
 
 
-def faint_difference(image: np.ndarray, plate: np.ndarray, strong: np.ndarray, sigma: float, lightness_weight=0.5):
+def faint_difference(image, plate, strong: np.ndarray, sigma: float, lightness_weight=0.5, lab=None):
     """The weighted Lab difference (H, W) float32 of image and plate, averaged as a vector over a
     Gaussian window of ``sigma`` pixels among the pixels that are not ``strong``.
 
@@ -95,12 +109,12 @@ def faint_difference(image: np.ndarray, plate: np.ndarray, strong: np.ndarray, s
     than the sensor's noise; but its difference has one sign over the whole garment while the
     noise's averages away (by about ``1 / (2 sigma)``). Leaving the strongly different pixels out
     of the average keeps the subject's edges from bleeding into the background around it.
+    ``lab``: their :func:`lab_difference`, when the caller has it (image and plate unused then).
     """
     import cv2
 
-    a = cv2.cvtColor(image, cv2.COLOR_RGB2LAB).astype(np.float32)
-    d = a - cv2.cvtColor(plate, cv2.COLOR_RGB2LAB).astype(np.float32)
-    d[..., 0] *= (100.0 / 255.0) * np.where(d[..., 0] < 0, lightness_weight, 1.0)
+    d = (lab_difference(image, plate) if lab is None else lab).copy()
+    _weigh_lightness(d[..., 0], lightness_weight)
     w = (~strong).astype(np.float32)
     den = cv2.GaussianBlur(w, (0, 0), sigma)
     num = cv2.GaussianBlur(d * w[..., None], (0, 0), sigma)
@@ -115,17 +129,18 @@ def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = Segmen
     import cv2
 
     plate = match_exposure(image, plate)
-    d = color_difference(image, plate, params.lightness_weight)
+    lab = lab_difference(image, plate)
+    d = color_difference(image, plate, params.lightness_weight, lab)
     strong = d > params.threshold
     fg = strong.astype(np.uint8)
     if params.faint_threshold > 0 and params.faint_sigma > 0 and strong.any():
         # Darkening counts at the strong test's reduced weight (a light garment in shade is darker
         # than a light plate), but not near the floor, where a shadow darkens the plate and
         # nothing else: in the rows of the lowest FLOOR_BAND of the subject's height.
-        faint = faint_difference(image, plate, strong, params.faint_sigma, params.lightness_weight)
+        faint = faint_difference(image, plate, strong, params.faint_sigma, params.lightness_weight, lab)
         rows = np.flatnonzero(strong.any(axis=1))
         floor = int(rows[-1] - FLOOR_BAND * (rows[-1] - rows[0]))
-        faint[floor:] = faint_difference(image[floor:], plate[floor:], strong[floor:], params.faint_sigma, 0.0)
+        faint[floor:] = faint_difference(None, None, strong[floor:], params.faint_sigma, 0.0, lab[floor:])
         cand = _touching(strong, faint > params.faint_threshold)
 
         # The background's own faint level: away from the strong pixels and from the candidate
