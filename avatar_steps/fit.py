@@ -17,10 +17,9 @@ masks agree in both directions, in every view:
 
 Jacobians: the vertices' exact derivatives through the skinning and the shape blend
 (:class:`avatar_steps.skinning.SkinnedPoints`), chained through the projection and the
-distance transforms' gradients. The iterations stop when one gains less than 1 % of the cost
-(:data:`LEVELS`). Vertices inside every mask give no rows. A free-form refinement then moves
-the full mesh's outline onto the silhouettes (:func:`avatar_steps.mapping.refine_silhouettes`),
-regularised by the mesh Laplacian and kept inside the visual hull.
+distance transforms' gradients; the iterations stop when one gains less than 1 % of the cost.
+Vertices inside every mask give no rows. A free-form layer then moves the outline onto the
+silhouettes (:func:`avatar_steps.freeform.refine_surface`), smooth and inside the visual hull.
 
 Frames: world metres, +Y up; pixels with (0, 0) the centre of the top-left pixel.
 """
@@ -65,11 +64,9 @@ SAMPLE_SPACING_M = 0.03  # one fitted vertex per 3 cm cell of the body: about 20
 OUTLINE_STRIDE = 2  # every second outline pixel of each mask
 POSE_PRIOR = 4.0  # pixels of residual per radian of limb rotation away from the start
 SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
-# Coarse to fine: (vertex spacing m, outline stride px, relative gain that ends the level), in
-# turn. One level: a coarse one first (6 cm, every 4th outline pixel) saved no time and moved
-# wolf's MPJPE by 10 % (docs/performance.md), the per-evaluation cost being the model's
-# skeleton and the views' lookups more than the vertex count. A gain of 1 % ends it (3 %: wolf's
-# fit MPJPE 3.5 mm instead of 2.6 at 64^3, for 0.1 s less).
+# Coarse to fine: (vertex spacing m, outline stride px, relative gain that ends the level). One
+# level: a coarse one first saved no time and moved wolf's MPJPE by 10 % (docs/performance.md);
+# a gain of 1 % ends it (3 %: wolf's fit MPJPE 3.5 mm instead of 2.6 at 64^3, for 0.1 s less).
 LEVELS = ((SAMPLE_SPACING_M, OUTLINE_STRIDE, 1e-2),)
 
 
@@ -201,7 +198,7 @@ class _Problem:
         if getattr(self, "idx", None) is idx and stride in self._outlines:
             self.outlines = self._outlines[stride]
             return
-        self.idx = idx
+        self.idx, self._last_world = idx, None
         self.body = _skinned_points(idx, tuple(self.pose_joint(r) for r in self.pose_rows), tuple(self.pose_rows))
         if stride not in self._outlines:
             self._outlines[stride] = [outline_samples(mk, f, stride) for mk, f in zip(self.masks, self.fields_)]
@@ -226,8 +223,13 @@ class _Problem:
         return p
 
     def _world(self, x: np.ndarray) -> np.ndarray:
-        """World vertices (n, 3) before the global correction."""
-        return self.body.forward(np.clip(x[:6], 0.0, 1.0), self._pose(x)) @ self.A.T + self.t0
+        """World vertices (n, 3) before the global correction, read-only; the last x's kept."""
+        key = x.tobytes()
+        if self._last_world is None or self._last_world[0] != key:
+            W = self.body.forward(np.clip(x[:6], 0.0, 1.0), self._pose(x)) @ self.A.T + self.t0
+            W.setflags(write=False)
+            self._last_world = (key, W)
+        return self._last_world[1]
 
     def similarity(self, g: np.ndarray):
         """(scale, rotation, translation) of the global correction g = (rotvec 3, shift 3, log scale)."""
@@ -310,9 +312,7 @@ def fit_body(
 ) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 
-    Coarse to fine: :data:`LEVELS` first fits a few hundred vertices against a sparse sample of
-    the outlines, then the full sample from there; each level stops when a step gains less than
-    its tolerance (so no more iterations than the cost needs).
+    Level by level (:data:`LEVELS`), each stopping when a step gains less than its tolerance.
 
     Parameters
     ----------
