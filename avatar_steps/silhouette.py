@@ -101,19 +101,19 @@ def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: flo
     return np.sqrt(d2, out=d2)
 
 
-def faint_difference(image, plate, strong: np.ndarray, sigma: float, lightness_weight=0.5, lab=None):
-    """The weighted Lab difference (H, W) float32 of image and plate, averaged as a vector over a
-    Gaussian window of ``sigma`` pixels among the pixels that are not ``strong``.
+def faint_difference(lab: np.ndarray, strong: np.ndarray, sigma: float, lightness_weight=0.5):
+    """The weighted Lab difference (H, W) float32 of an image and its plate (their
+    :func:`lab_difference`), averaged as a vector over a Gaussian window of ``sigma`` pixels among
+    the pixels that are not ``strong``.
 
     A light garment before a light plate differs from it by a few Lab units per pixel, no more
     than the sensor's noise; but its difference has one sign over the whole garment while the
     noise's averages away (by about ``1 / (2 sigma)``). Leaving the strongly different pixels out
     of the average keeps the subject's edges from bleeding into the background around it.
-    ``lab``: their :func:`lab_difference`, when the caller has it (image and plate unused then).
     """
     import cv2
 
-    d = (lab_difference(image, plate) if lab is None else lab).copy()
+    d = lab.copy()
     _weigh_lightness(d[..., 0], lightness_weight)
     w = (~strong).astype(np.float32)
     den = cv2.GaussianBlur(w, (0, 0), sigma)
@@ -137,10 +137,10 @@ def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = Segmen
         # Darkening counts at the strong test's reduced weight (a light garment in shade is darker
         # than a light plate), but not near the floor, where a shadow darkens the plate and
         # nothing else: in the rows of the lowest FLOOR_BAND of the subject's height.
-        faint = faint_difference(image, plate, strong, params.faint_sigma, params.lightness_weight, lab)
+        faint = faint_difference(lab, strong, params.faint_sigma, params.lightness_weight)
         rows = np.flatnonzero(strong.any(axis=1))
         floor = int(rows[-1] - FLOOR_BAND * (rows[-1] - rows[0]))
-        faint[floor:] = faint_difference(None, None, strong[floor:], params.faint_sigma, 0.0, lab[floor:])
+        faint[floor:] = faint_difference(lab[floor:], strong[floor:], params.faint_sigma, 0.0)
         cand = _touching(strong, faint > params.faint_threshold)
 
         # The background's own faint level: away from the strong pixels and from the candidate
