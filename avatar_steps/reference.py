@@ -198,10 +198,10 @@ def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=8)
-def _rest_joints(shape: tuple | None):
+def _rest_joints(shape: tuple):
     """The reference's HAnim joints in its rest pose (read-only) and its height: the same for
     every alignment of it (the pose check and the search align it several times)."""
-    rest = body_mod.pose_body(None if shape is None else list(shape))
+    rest = body_mod.pose_body(list(shape))
     rj = body_mod.hanim_joints(rest.transforms, rest.vertices)
     for v in rj.values():
         v.setflags(write=False)
@@ -215,7 +215,7 @@ def align(ref: Reference, joints: dict, height: float | None = None) -> Aligned:
     the ratio of the legs' and spine's summed segment lengths.
     """
     J = {k: np.asarray(v, float) for k, v in joints.items()}
-    rj, ref_height = _rest_joints(None if ref.shape is None else tuple(map(float, ref.shape)))
+    rj, ref_height = _rest_joints(tuple(map(float, ref.shape)))
     if height is not None:
         scale = height / ref_height
     else:

@@ -82,16 +82,15 @@ def _weigh_lightness(dl: np.ndarray, lightness_weight: float) -> None:
     dl *= (100.0 / 255.0) * np.where(dl < 0, lightness_weight, 1.0)
 
 
-def color_difference(image: np.ndarray, plate: np.ndarray, lightness_weight: float = 0.5, lab=None) -> np.ndarray:
-    """Per-pixel difference (H, W) float32 of two RGB uint8 images in weighted CIELAB.
+def color_difference(lab: np.ndarray, lightness_weight: float = 0.5) -> np.ndarray:
+    """Per-pixel difference (H, W) float32 of an image and its plate in weighted CIELAB, from
+    their :func:`lab_difference`.
 
     Only a darkening is down-weighted by ``lightness_weight``: shading and shadows darken the
     background, they never brighten it, so a pixel brighter than its plate counts fully.
-    ``lab``: their :func:`lab_difference`, when the caller has it.
     """
     import cv2
 
-    lab = lab_difference(image, plate) if lab is None else lab
     # Channel planes (contiguous: several times faster than strided channel arithmetic).
     dl, da, db = cv2.split(lab)
     _weigh_lightness(dl, lightness_weight)
@@ -130,7 +129,7 @@ def segment(image: np.ndarray, plate: np.ndarray, params: SegmentParams = Segmen
 
     plate = match_exposure(image, plate)
     lab = lab_difference(image, plate)
-    d = color_difference(image, plate, params.lightness_weight, lab)
+    d = color_difference(lab, params.lightness_weight)
     strong = d > params.threshold
     fg = strong.astype(np.uint8)
     if params.faint_threshold > 0 and params.faint_sigma > 0 and strong.any():
