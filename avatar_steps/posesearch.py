@@ -8,14 +8,14 @@ the fit method's robust least squares (:func:`avatar_steps.fit.fit_body`); the h
 lowest robust cost wins. Left and right come out of the fit, against the silhouettes of the
 labelled model, never from the order in which blobs were found.
 
-The hypotheses (:func:`hypotheses`): the facing from the hull's horizontal principal axes at
-chest height (the shoulders' line runs left-right, so the body faces along one of the two
-perpendiculars; the other two directions are tried as well when the chest's cross-section is
-nearly round), both arms down or held out, scaled to the hull's height and stood on its floor at
-its centre; the geometric skeleton, where it was found, is one more. Each gets a short fit on
-views at half size. The best start of each of the two leading facings is then refined alike:
-each arm alone put down and level (:func:`arm_alternatives`), since people hold their arms
-differently, and fitted on at full size; the lowest robust cost wins.
+The hypotheses (:mod:`avatar_steps.posestarts`): the facing from the hull's horizontal principal
+axes at chest height (the shoulders' line runs left-right, so the body faces along one of the two
+perpendiculars) and every eighth of a turn from it, both arms down or held out, scaled to the
+hull's height and stood on its floor at its centre; the geometric skeleton, where it was found,
+is one more. Each gets a short fit on views at half size. The best start of each of the two
+leading facings is then refined alike (:func:`refine_arms`): one arm put elsewhere (down, level,
+on the hip, its forearm bent forwards or up), the best kept, then the other arm likewise, since
+people hold each arm its own way; then fitted on at full size; the lowest robust cost wins.
 
 Frames: world metres, +Y up, the subject standing on the hull's lowest voxels.
 """
@@ -24,45 +24,22 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
 from avatar_steps import body as body_mod
 from avatar_steps import facing, fit, mapping
+from avatar_steps.posestarts import Hypothesis, aligned_start, arm_alternatives, hypotheses, state, twin
 from avatar_steps.skeleton import LIMBS, Skeleton
 
-START_SHAPE = (0.5,) * 6  # the phenotype every hypothesis starts from
-ARM_ABDUCTION_DEG = (0.0, 35.0)  # both upper arms at the rest A-pose, or held out: the first round
-ARM_ALTERNATIVES = ("0", "70", "hips")  # then each arm on its own: at rest, level, on the hip
-# Hands on the hips: the upper arm 20 degrees out, the forearm bent 100 degrees and turned 60.
-HANDS_ON_HIPS_DEG = {"upperarm01": (0.0, 0.0, 20.0), "lowerarm01": (60.0, 0.0, -100.0)}
 SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
 SEARCH_TOL = 3e-2  # a fit of the search ends at a gain under 3 % (the fit method's own rule: 1 %)
 SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
-# Facings tried, degrees from a normal of the chest's axis: every eighth of a turn. A hull of 4
-# views has cross-sections shaped by the cameras more than by the chest (calibration member 6:
-# its axis 43 degrees off), and a fit started further than 45 degrees off stays there.
-TURNS = tuple(float(a) for a in range(0, 360, 45))
 # The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
 # transforms and outlines cost a quarter); the winner is fitted on at full size.
 SEARCH_SCALE = 0.5
 MIN_SEARCH_SIDE = 100  # pixels: views are not scaled below this on their shorter side
-
-
-@dataclass
-class Hypothesis:
-    """One start of the search and where its short fit ended."""
-
-    name: str  # "skeleton" (the geometric one) or "yaw <deg>, arms <deg>"
-    start: dict  # shape, body_pose (64, 3), scale, rotation (3, 3), translation (3,)
-    cost: float = float("inf")  # robust cost after the short fit (pixels^2 / 2)
-    rms_px: float = float("inf")
-    result: object = None  # fit.FitResult
-    final_cost: float | None = None  # at full size, for the finalists
-    feet_outside: float | None = None  # share of the finalist's foot vertices outside a silhouette
-    yaw: float | None = None  # the facing it starts from (degrees about +Y), for the chest's starts
 
 
 @dataclass
@@ -90,63 +67,6 @@ class PoseSearch:
         }
 
 
-@lru_cache(maxsize=8)
-def _start_body(arms_deg: float):
-    """The body at :data:`START_SHAPE` with both arms ``arms_deg`` out (the same for every search)."""
-    rot = {"upperarm01.L": (0.0, 0.0, -arms_deg), "upperarm01.R": (0.0, 0.0, arms_deg)} if arms_deg else None
-    return body_mod.pose_body(START_SHAPE, rotations_deg=rot)
-
-
-@lru_cache(maxsize=16)
-def _alternative_pose(kind: str, sides: str) -> np.ndarray:
-    """The model's body pose with ``sides``' arms at :data:`ARM_ALTERNATIVES` ``kind`` (read-only)."""
-    rot = {}
-    for side in sides:
-        rot.update(_arm_rotations(kind, side))
-    pose = np.array(body_mod.pose_body(START_SHAPE, rotations_deg=rot or None).params["body_pose"][0], float)
-    pose.setflags(write=False)
-    return pose
-
-
-def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_deg: float) -> dict:
-    """The body model at :data:`START_SHAPE`, arms ``arms_deg`` out, turned to face ``yaw_deg``
-    (about +Y, 0 facing +Z), scaled to ``height`` and stood on the floor with its hips above
-    ``centre_xz``: the fit's start (``aligned.json``'s fields)."""
-    posed = _start_body(float(arms_deg))
-    J = body_mod.hanim_joints(posed.transforms, posed.vertices)
-    scale = height / float(J["head_top"][1] - posed.vertices[:, 1].min())
-    from scipy.spatial.transform import Rotation  # here: scipy.spatial is 0.2 s of every start-up
-
-    R = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()
-    foot = posed.vertices[:, 1].min()
-    root = np.array([J["HumanoidRoot"][0], foot, J["HumanoidRoot"][2]])
-    t = np.array([centre_xz[0], floor_y, centre_xz[1]]) - scale * (R @ root)
-    return {
-        "shape": list(START_SHAPE),
-        "body_pose": np.array(posed.params["body_pose"][0], float),  # a copy: the body is shared
-        "scale": scale,
-        "rotation": R,
-        "translation": t,
-    }
-
-
-def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | None = None, frame=None) -> list:
-    """The search's starts (:class:`Hypothesis`): ``start`` (the geometric skeleton's aligned
-    reference, when there is one) first, then facings from the hull's chest axis by arm poses.
-    ``frame``: the hull's :func:`avatar_steps.facing.hull_frame`, when the caller has it."""
-    y0, H, c, axis, _ = facing.hull_frame(occupancy, origin, voxel_size) if frame is None else frame
-    # Facing cross(left, up) = (-az, 0, ax) for the left-right axis (ax, az); its yaw about +Y
-    # (0 faces +Z, 90 faces +X). Which way along the axis is left is what the search finds.
-    base = float(np.degrees(np.arctan2(-axis[1], axis[0])))
-    out = [Hypothesis("skeleton", start)] if start is not None else []
-    for turn in TURNS:
-        for arms in ARM_ABDUCTION_DEG:
-            yaw = (base + turn) % 360.0
-            name = f"yaw {round(yaw) % 360}, arms {arms:.0f}"
-            out.append(Hypothesis(name, start_state(H, y0, c, yaw, arms), yaw=yaw))
-    return out
-
-
 def scaled_views(cameras, masks, scale: float = SEARCH_SCALE):
     """The views at ``scale`` (cameras and masks, a mask pixel kept where over half of it is
     inside), or as they are where that would make a side shorter than :data:`MIN_SEARCH_SIDE`."""
@@ -164,54 +84,6 @@ def scaled_views(cameras, masks, scale: float = SEARCH_SCALE):
     return out_c, out_m
 
 
-def _arm_rows() -> dict:
-    """Rows of the model's body pose of each side's upper and lower arm: {"L": (upper, lower), ...}."""
-    m = body_mod.model()
-    names = list(m.joint_names)
-    rows = {j: r for r, j in enumerate(m.pose_joint_indices["body_pose"])}
-    return {s: (rows[names.index(f"upperarm01.{s}")], rows[names.index(f"lowerarm01.{s}")]) for s in "LR"}
-
-
-def _state(r) -> dict:
-    """A fit's result as a start."""
-    return {
-        "shape": r.shape,
-        "body_pose": r.body_pose,
-        "scale": r.similarity["scale"],
-        "rotation": r.similarity["rotation"],
-        "translation": r.similarity["translation"],
-    }
-
-
-def _arm_rotations(kind: str, side: str) -> dict:
-    """Local rotations (degrees) of one side's arm bones for an :data:`ARM_ALTERNATIVES` pose."""
-    flip = np.array([1.0, 1.0, 1.0]) if side == "L" else np.array([1.0, -1.0, -1.0])  # left to right
-    if kind == "hips":
-        return {f"{b}.{side}": tuple(np.asarray(r) * flip) for b, r in HANDS_ON_HIPS_DEG.items()}
-    return {f"upperarm01.{side}": tuple(np.array([0.0, 0.0, float(kind)]) * flip)} if float(kind) else {}
-
-
-def arm_alternatives(h: Hypothesis) -> list:
-    """Starts from ``h``'s fitted body with its arms put elsewhere: each side's arm alone at each
-    of :data:`ARM_ALTERNATIVES` (the rest as fitted; a raised arm's forearm straight), and both
-    hands on the hips. The search's first round turns both arms alike and straight; a person
-    often holds them differently."""
-    rows = _arm_rows()
-    out = []
-    for kind in ARM_ALTERNATIVES:
-        for sides in ("L", "R", "LR") if kind == "hips" else ("L", "R"):
-            pose = _alternative_pose(kind, sides)
-            st = _state(h.result)
-            bp = np.array(st["body_pose"], float)
-            for side in sides:
-                up, low = rows[side]
-                bp[up], bp[low] = pose[up], pose[low]
-            st["body_pose"] = bp
-            what = "hands on hips" if sides == "LR" else f"{sides} arm {kind}"
-            out.append(Hypothesis(f"{h.name.split(',')[0]}, {what}", st))
-    return out
-
-
 def finalists(ranked: list, facings: list) -> list:
     """The best hypothesis of each of the two leading facings. A hypothesis faces where its fit
     turned the body (the skeleton's start too), to the nearest of ``facings`` (yaws, degrees)."""
@@ -220,19 +92,6 @@ def finalists(ranked: list, facings: list) -> list:
         y = facing.fitted_yaw(h.result.joints)
         best.setdefault(min(facings, key=lambda f: facing.angle(y, f)), h)
     return sorted(best.values(), key=lambda h: h.cost)[:2]
-
-
-def twin(h: Hypothesis, floor_y: float) -> Hypothesis:
-    """A start facing the other way from ``h``'s fitted body: the reference aligned to its joints
-    with left and right exchanged (:func:`avatar_steps.facing.mirrored`), so that every joint stays where it is. At
-    few views the two cast nearly the same silhouettes; only the feet and the profile tell them
-    apart."""
-    from avatar_steps import reference
-
-    J = {k: np.asarray(v, float) for k, v in h.result.joints.items()}
-    ref = reference.make_reference()
-    al = reference.align(ref, facing.mirrored(J), float(J["head_top"][1] - floor_y))
-    return Hypothesis(f"{h.name.split(',')[0]}, turned", _start(ref, al))
 
 
 def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
@@ -250,6 +109,27 @@ def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
         tol=SEARCH_TOL,
     )
     return res if np.all(np.isfinite(res.vertices)) and np.isfinite(res.cost[-1]) else None
+
+
+def refine_arms(lead: Hypothesis, short, tried: list) -> Hypothesis:
+    """``lead`` with its arms put elsewhere where that lowers the short fit's robust cost: each
+    of :func:`avatar_steps.posestarts.arm_alternatives` is fitted by ``short`` (a callable that
+    fits a hypothesis and says whether it gave a finite body) and the best kept, then the other
+    arm's alternatives are tried from it. One arm at a time: the first round turned both arms
+    alike, and a short fit moves one arm's local minimum, not two. Every start tried is appended
+    to ``tried``."""
+    best, done = lead, ""
+    while len(done) < 2:
+        group = [best]
+        for h in arm_alternatives(best, done):
+            tried.append(h)
+            if short(h):
+                group.append(h)
+        pick = min(group, key=lambda g: g.cost)
+        if pick is best:
+            break
+        best, done = pick, done + pick.arms
+    return best
 
 
 def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dict | None = None) -> PoseSearch:
@@ -274,43 +154,39 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     small_fields = mapping.silhouette_fields(small_masks)
     frame = facing.hull_frame(occupancy, origin, voxel_size)
     tried = hypotheses(occupancy, origin, voxel_size, start, frame)
-    for h in tried:
+
+    def short(h: Hypothesis) -> bool:
+        """The short fit on the small views; whether it gave a finite body."""
         res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
         if res is not None:
             h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
+        return res is not None
+
+    for h in tried:
+        short(h)
     ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
     if not ranked:
         raise ValueError("no posed body model gives a finite projection in every view")
-    # The two leading facings, each refined alike: one arm at a time put elsewhere (kept where it
-    # lowers the cost), then fitted on at full size; and the leader's twin facing the other way.
-    # Refining only the leader would hand it the win: a short fit can rank a body facing
-    # backwards first.
+    # The two leading facings, each refined alike: its arms put elsewhere (refine_arms), then
+    # fitted on at full size; and the leader's twin facing the other way. Refining only the
+    # leader would hand it the win: a short fit can rank a body facing backwards first.
     fields = mapping.silhouette_fields(masks)
     finals = []
     facings = [h.yaw for h in tried if h.yaw is not None]
 
     def final(h):
-        f = _fit(Hypothesis(h.name, _state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
+        f = _fit(Hypothesis(h.name, state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
         if f is not None:
             h.final_cost, h.feet_outside = float(f.cost[-1]), facing.feet_outside(f.vertices, cameras, fields)
             finals.append((h.final_cost * (1.0 + h.feet_outside), h.name, f))
 
     for i, lead in enumerate(finalists(ranked, facings)):
-        group = [lead]
-        for h in arm_alternatives(lead):
-            res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
-            if res is not None:
-                h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
-                group.append(h)
-            tried.append(h)
-        h = min(group, key=lambda g: g.cost)
+        h = refine_arms(lead, short, tried)
         final(h)
         if i == 0:
             tw = twin(h, frame[0])
-            res = _fit(tw, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
             tried.append(tw)
-            if res is not None:
-                tw.cost, tw.rms_px, tw.result = float(res.cost[-1]), float(res.rms_px), res
+            if short(tw):
                 final(tw)
     if not finals:
         raise ValueError("no posed body model gives a finite projection in every view")
@@ -360,17 +236,6 @@ def explains(ps: PoseSearch) -> bool:
     return ps.iou >= MIN_SEARCH_IOU or (ps.iou >= CLOTHED_MIN_IOU and ps.inside >= CLOTHED_MIN_INSIDE)
 
 
-def _start(ref, al) -> dict:
-    """The fit's start from an aligned reference (``aligned.json``'s fields)."""
-    return {
-        "shape": ref.shape,
-        "body_pose": al.params["body_pose"][0],
-        "scale": al.scale,
-        "rotation": al.rotation,
-        "translation": al.translation,
-    }
-
-
 def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
     """The geometric skeleton checked against the silhouettes.
 
@@ -392,7 +257,7 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
     if sk.agreement >= VERIFY_IOU:
         fields = mapping.silhouette_fields(small_masks)
         fits = [
-            _fit(Hypothesis(n, _start(ref, a)), small_cams, small_masks, fields, SIDE_ITERATIONS)
+            _fit(Hypothesis(n, aligned_start(ref, a)), small_cams, small_masks, fields, SIDE_ITERATIONS)
             for n, a in (("as read", al), ("mirrored", reference.align(ref, facing.mirrored(joints), sk.height)))
         ]
         # The same rule as the search's final: the robust cost, raised by the feet outside.
@@ -407,7 +272,7 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
             sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
             return sk
     try:
-        ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size, start=_start(ref, al))
+        ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size, start=aligned_start(ref, al))
     except ValueError:
         return sk
     if ps.winner == "skeleton":

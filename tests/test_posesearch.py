@@ -124,3 +124,24 @@ def test_a_body_facing_backwards_has_its_feet_outside():
     turned = (V - c) @ Rotation.from_euler("y", 180, degrees=True).as_matrix().T + c
     right, wrong = facing.feet_outside(V, cams, fields), facing.feet_outside(turned, cams, fields)
     assert right <= 0.05 and wrong >= 0.3, (right, wrong)
+
+
+def test_each_arm_is_put_where_it_is_held():
+    """One arm raised 53 degrees and straight, the other held out with its elbow bent 37 degrees:
+    the first round turns both arms alike, so the search must move one arm, then the other (a
+    search that moved one arm only left the raised wrist at the hip, 67 cm off)."""
+    p = REPO / "datasets_synthetic" / "hands_on_hips.yaml"
+    data = yaml.safe_load(p.read_text())
+    data["subject"]["pose"] = {
+        "upperarm01.L": [0.0, 0.0, 53.0],
+        "lowerarm01.L": [-10.0, 0.0, 0.0],
+        "upperarm01.R": [0.0, 0.0, -65.0],
+        "lowerarm01.R": [0.0, 0.0, -37.0],
+    }
+    ds = synthetic.render_spec(synthetic.parse_spec(data, p))
+    h = hull.visual_hull(ds.cameras, ds.masks, 128)
+    occ, _ = pieces.main_body(h.occupancy, h.grid.voxel_size)
+    ps = posesearch.search_pose(ds.cameras, ds.masks, occ, h.grid.origin, h.grid.voxel_size)
+    errors = skeleton.joint_errors(ps.joints, ds.body.joints)
+    assert _mpjpe(ps.joints, ds.body.joints) <= 0.02 and max(errors.values()) <= 0.05, (ps.winner, errors)
+    assert evaluate.swapped_limbs(ps.joints, ds.body.joints) == []

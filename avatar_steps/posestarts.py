@@ -1,0 +1,187 @@
+"""The pose search's starts: the body model faced every eighth of a turn, each arm put elsewhere, the twin.
+
+:func:`hypotheses` gives the first round (:mod:`avatar_steps.posesearch` fits each briefly):
+the facings from the hull's chest axis by both arms down or held out, scaled to the hull's height
+and stood on its floor at its centre, and the geometric skeleton's start where there is one.
+:func:`arm_alternatives` gives, from a fitted body, one arm at a time put elsewhere (people hold
+each arm its own way); :func:`twin` the same joints facing the other way.
+
+Frames: world metres, +Y up; rotations of the model's bones in degrees, in its local frames, the
+left side's (the right side's mirrored).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from avatar_steps import body as body_mod
+from avatar_steps import facing
+
+START_SHAPE = (0.5,) * 6  # the phenotype every hypothesis starts from
+ARM_ABDUCTION_DEG = (0.0, 35.0)  # both upper arms at the rest A-pose, or held out: the first round
+# Facings tried, degrees from a normal of the chest's axis: every eighth of a turn. A hull of 4
+# views has cross-sections shaped by the cameras more than by the chest (calibration member 6:
+# its axis 43 degrees off), and a fit started further than 45 degrees off stays there.
+TURNS = tuple(float(a) for a in range(0, 360, 45))
+# Then each arm on its own, the left side's bones (the bones not named keep their fit): the whole
+# arm at rest or level, the forearm straight; the hand on the hip (the upper arm 20 degrees out,
+# the forearm bent 100 degrees and turned 60); the forearm bent 90 degrees forwards or up with the
+# upper arm as fitted (the population's elbows bend up to 100 degrees, forwards or sideways, and a
+# short fit from a straight forearm folds it the wrong way: calibration members 0, 32 and 68).
+ARM_ALTERNATIVES = {
+    "0": {"upperarm01": (0.0, 0.0, 0.0), "lowerarm01": (0.0, 0.0, 0.0)},
+    "70": {"upperarm01": (0.0, 0.0, 70.0), "lowerarm01": (0.0, 0.0, 0.0)},
+    "hips": {"upperarm01": (0.0, 0.0, 20.0), "lowerarm01": (60.0, 0.0, -100.0)},
+    "forearm forward": {"lowerarm01": (-90.0, 0.0, 0.0)},
+    "forearm up": {"lowerarm01": (0.0, 0.0, 90.0)},
+}
+
+
+@dataclass
+class Hypothesis:
+    """One start of the search and where its short fit ended."""
+
+    name: str  # "skeleton" (the geometric one) or "yaw <deg>, arms <deg>[, <arm alternatives>]"
+    start: dict  # shape, body_pose (64, 3), scale, rotation (3, 3), translation (3,)
+    cost: float = float("inf")  # robust cost after the short fit (pixels^2 / 2)
+    rms_px: float = float("inf")
+    result: object = None  # fit.FitResult
+    final_cost: float | None = None  # at full size, for the finalists
+    feet_outside: float | None = None  # share of the finalist's foot vertices outside a silhouette
+    yaw: float | None = None  # the facing it starts from (degrees about +Y), for the chest's starts
+    arms: str = ""  # the sides ("L", "R", "LR") an arm alternative put elsewhere
+
+
+@lru_cache(maxsize=8)
+def _start_body(arms_deg: float):
+    """The body at :data:`START_SHAPE` with both arms ``arms_deg`` out (the same for every search)."""
+    rot = {"upperarm01.L": (0.0, 0.0, -arms_deg), "upperarm01.R": (0.0, 0.0, arms_deg)} if arms_deg else None
+    return body_mod.pose_body(START_SHAPE, rotations_deg=rot)
+
+
+def _arm_rotations(kind: str, side: str) -> dict:
+    """Local rotations (degrees) of one side's arm bones for an :data:`ARM_ALTERNATIVES` pose
+    (zero rotations left out: the model's rest)."""
+    flip = np.array([1.0, 1.0, 1.0]) if side == "L" else np.array([1.0, -1.0, -1.0])  # left to right
+    return {f"{b}.{side}": tuple(np.asarray(r) * flip) for b, r in ARM_ALTERNATIVES[kind].items() if any(r)}
+
+
+@lru_cache(maxsize=32)
+def _alternative_pose(kind: str, sides: str) -> np.ndarray:
+    """The model's body pose with ``sides``' arms at :data:`ARM_ALTERNATIVES` ``kind`` (read-only)."""
+    rot = {}
+    for side in sides:
+        rot.update(_arm_rotations(kind, side))
+    pose = np.array(body_mod.pose_body(START_SHAPE, rotations_deg=rot or None).params["body_pose"][0], float)
+    pose.setflags(write=False)
+    return pose
+
+
+def start_state(height: float, floor_y: float, centre_xz, yaw_deg: float, arms_deg: float) -> dict:
+    """The body model at :data:`START_SHAPE`, arms ``arms_deg`` out, turned to face ``yaw_deg``
+    (about +Y, 0 facing +Z), scaled to ``height`` and stood on the floor with its hips above
+    ``centre_xz``: the fit's start (``aligned.json``'s fields)."""
+    posed = _start_body(float(arms_deg))
+    J = body_mod.hanim_joints(posed.transforms, posed.vertices)
+    scale = height / float(J["head_top"][1] - posed.vertices[:, 1].min())
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial is 0.2 s of every start-up
+
+    R = Rotation.from_euler("y", yaw_deg, degrees=True).as_matrix()
+    foot = posed.vertices[:, 1].min()
+    root = np.array([J["HumanoidRoot"][0], foot, J["HumanoidRoot"][2]])
+    t = np.array([centre_xz[0], floor_y, centre_xz[1]]) - scale * (R @ root)
+    return {
+        "shape": list(START_SHAPE),
+        "body_pose": np.array(posed.params["body_pose"][0], float),  # a copy: the body is shared
+        "scale": scale,
+        "rotation": R,
+        "translation": t,
+    }
+
+
+def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | None = None, frame=None) -> list:
+    """The search's starts (:class:`Hypothesis`): ``start`` (the geometric skeleton's aligned
+    reference, when there is one) first, then facings from the hull's chest axis by arm poses.
+    ``frame``: the hull's :func:`avatar_steps.facing.hull_frame`, when the caller has it."""
+    y0, H, c, axis, _ = facing.hull_frame(occupancy, origin, voxel_size) if frame is None else frame
+    # Facing cross(left, up) = (-az, 0, ax) for the left-right axis (ax, az); its yaw about +Y
+    # (0 faces +Z, 90 faces +X). Which way along the axis is left is what the search finds.
+    base = float(np.degrees(np.arctan2(-axis[1], axis[0])))
+    out = [Hypothesis("skeleton", start)] if start is not None else []
+    for turn in TURNS:
+        for arms in ARM_ABDUCTION_DEG:
+            yaw = (base + turn) % 360.0
+            name = f"yaw {round(yaw) % 360}, arms {arms:.0f}"
+            out.append(Hypothesis(name, start_state(H, y0, c, yaw, arms), yaw=yaw))
+    return out
+
+
+def _arm_rows() -> dict:
+    """Rows of the model's body pose of each side's bones: {"L": {"upperarm01": row, ...}, ...}."""
+    m = body_mod.model()
+    names = list(m.joint_names)
+    rows = {j: r for r, j in enumerate(m.pose_joint_indices["body_pose"])}
+    return {s: {b: rows[names.index(f"{b}.{s}")] for b in ("upperarm01", "lowerarm01")} for s in "LR"}
+
+
+def state(r) -> dict:
+    """A fit's result as a start."""
+    return {
+        "shape": r.shape,
+        "body_pose": r.body_pose,
+        "scale": r.similarity["scale"],
+        "rotation": r.similarity["rotation"],
+        "translation": r.similarity["translation"],
+    }
+
+
+def arm_alternatives(h: Hypothesis, done: str = "") -> list:
+    """Starts from ``h``'s fitted body with an arm put elsewhere: each side's arm (but those of
+    ``done``) alone at each of :data:`ARM_ALTERNATIVES`, the rest as fitted, and both hands on
+    the hips. The search's first round turns both arms alike and straight; a person often holds
+    them differently."""
+    rows = _arm_rows()
+    out = []
+    for kind, bones in ARM_ALTERNATIVES.items():
+        for sides in ("L", "R", "LR") if kind == "hips" else ("L", "R"):
+            if set(sides) & set(done):
+                continue
+            pose = _alternative_pose(kind, sides)
+            st = state(h.result)
+            bp = np.array(st["body_pose"], float)
+            for side in sides:
+                for b in bones:
+                    bp[rows[side][b]] = pose[rows[side][b]]
+            st["body_pose"] = bp
+            what = (
+                "hands on hips" if sides == "LR" else f"{sides} {kind}" if "forearm" in kind else f"{sides} arm {kind}"
+            )
+            out.append(Hypothesis(f"{h.name}, {what}", st, arms=sides))
+    return out
+
+
+def twin(h: Hypothesis, floor_y: float) -> Hypothesis:
+    """A start facing the other way from ``h``'s fitted body: the reference aligned to its joints
+    with left and right exchanged (:func:`avatar_steps.facing.mirrored`), so that every joint
+    stays where it is. At few views the two cast nearly the same silhouettes; only the feet and
+    the profile tell them apart."""
+    from avatar_steps import reference
+
+    J = {k: np.asarray(v, float) for k, v in h.result.joints.items()}
+    ref = reference.make_reference()
+    al = reference.align(ref, facing.mirrored(J), float(J["head_top"][1] - floor_y))
+    return Hypothesis(f"{h.name.split(',')[0]}, turned", aligned_start(ref, al))
+
+
+def aligned_start(ref, al) -> dict:
+    """The fit's start from an aligned reference (``aligned.json``'s fields)."""
+    return {
+        "shape": ref.shape,
+        "body_pose": al.params["body_pose"][0],
+        "scale": al.scale,
+        "rotation": al.rotation,
+        "translation": al.translation,
+    }
