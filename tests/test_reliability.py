@@ -32,7 +32,9 @@ def _strip(d):
 def _run_files(run):
     out = {}
     for p in sorted(run.rglob("*")):
-        if p.is_file() and p.suffix in (".png", ".npz") and "figures" not in p.parts:
+        # Not the hidden sibling an atomic write renames into place (".hull.tmp<pid>.npz"): a job
+        # killed mid-write leaves it behind, beside the output its rerun writes anew.
+        if p.is_file() and p.suffix in (".png", ".npz") and "figures" not in p.parts and not p.name.startswith("."):
             out[str(p.relative_to(run))] = p.read_bytes()
     for name in ("skeleton.json", "slices.json"):
         if (run / name).is_file():
