@@ -12,6 +12,17 @@ from avatar_steps import body as body_mod
 
 FEET_TOLERANCE_PX = 2.0  # a foot vertex this far outside a silhouette counts as outside it
 CHEST_BAND = (0.55, 0.72)  # fractions of the height: the chest, below the shoulders and the neck
+# What a standing person's body cannot do. The torso turns up to about 45 degrees over the
+# pelvis (the population's 30 and the calibration half's fitted bodies to 41); a body whose
+# shoulders' left-right runs against its hips' has its arms' or its legs' sides exchanged.
+MAX_TORSO_TWIST_DEG = 90.0
+# A knee bends forwards: the model's straight leg already puts the knee 4 % of the hip-to-ankle
+# distance in front of that line (the calibration half's true knees: +0.02 to +0.17), so a knee
+# this far behind it bends backwards, as the legs of a body facing the wrong way do.
+MIN_KNEE_BEND = -0.03
+# A foot points forwards, turned out at most a few tens of degrees: its vertices' centre lies in
+# front of the ankle along the pelvis's facing (cosine of the angle, horizontal).
+MIN_FOOT_COS = 0.0
 
 
 def feet_outside(vertices: np.ndarray, cameras, fields, tolerance_px: float = FEET_TOLERANCE_PX) -> float:
@@ -35,10 +46,49 @@ def feet_outside(vertices: np.ndarray, cameras, fields, tolerance_px: float = FE
     return float(out.mean()) if len(P) else 0.0
 
 
+def pelvis_forward(joints: dict) -> np.ndarray:
+    """(3,) horizontal unit facing of the pelvis: cross(left hip - right hip, up)."""
+    f = np.cross(np.asarray(joints["l_hip"], float) - np.asarray(joints["r_hip"], float), [0.0, 1.0, 0.0])
+    f[1] = 0.0
+    return f / max(float(np.linalg.norm(f)), 1e-12)
+
+
+def implausible(joints: dict, vertices: np.ndarray | None = None) -> list:
+    """What a fitted standing body does that no person can (empty when nothing): the shoulders'
+    left-right turned against the hips' (:data:`MAX_TORSO_TWIST_DEG`), a knee bent backwards
+    (:data:`MIN_KNEE_BEND`), a foot pointing backwards (:data:`MIN_FOOT_COS`; with
+    ``vertices``, the model's mesh (N, 3) world, whose foot parts give the feet).
+
+    Silhouettes cannot tell these from the truth at few views (a body facing backwards casts
+    nearly the same ones, and so does one whose arms alone are read the other way round), but
+    the joints can: each is one line, such as ``"l knee bent backwards"``.
+    """
+    J = {k: np.asarray(v, float) for k, v in joints.items()}
+    out = []
+    hips, shoulders = (J["l_hip"] - J["r_hip"])[[0, 2]], (J["l_shoulder"] - J["r_shoulder"])[[0, 2]]
+    cos = float(hips @ shoulders) / max(float(np.linalg.norm(hips) * np.linalg.norm(shoulders)), 1e-12)
+    twist = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    if twist > MAX_TORSO_TWIST_DEG:
+        out.append(f"torso turned {twist:.0f} degrees over the hips")
+    fwd = pelvis_forward(J)
+    rig = body_mod.rig() if vertices is not None else None
+    for s in "lr":
+        hip, knee, ankle = J[f"{s}_hip"], J[f"{s}_knee"], J[f"{s}_ankle"]
+        d = ankle - hip
+        t = float(np.clip((knee - hip) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
+        if float((knee - hip - t * d) @ fwd) / max(float(np.linalg.norm(d)), 1e-12) < MIN_KNEE_BEND:
+            out.append(f"{s} knee bent backwards")
+        if rig is not None:
+            foot = np.asarray(vertices, float)[rig.parts == body_mod.PARTS.index(f"{s}_foot")].mean(0) - ankle
+            foot[1] = 0.0
+            if float(foot @ fwd) < MIN_FOOT_COS * float(np.linalg.norm(foot)):
+                out.append(f"{s} foot pointing backwards")
+    return out
+
+
 def fitted_yaw(joints: dict) -> float:
     """The facing of a body's joints about +Y, degrees in [0, 360) (0 faces +Z, 90 faces +X)."""
-    left = np.asarray(joints["l_hip"], float) - np.asarray(joints["r_hip"], float)
-    fwd = np.cross(left, [0.0, 1.0, 0.0])
+    fwd = pelvis_forward(joints)
     return float(np.degrees(np.arctan2(fwd[0], fwd[2])) % 360.0)
 
 
@@ -47,11 +97,20 @@ def angle(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-def mirrored(joints: dict) -> dict:
+LIMB_JOINTS = {"arms": ("shoulder", "elbow", "wrist", "hand_tip"), "legs": ("hip", "knee", "ankle", "toe_tip")}
+
+
+def mirrored(joints: dict, limbs=("arms", "legs")) -> dict:
     """The joints with left and right exchanged (``l_knee`` named ``r_knee`` and so on): the same
-    points read as a body facing the other way."""
+    points read as a body facing the other way. ``limbs``: only those of :data:`LIMB_JOINTS`
+    exchanged (``("arms",)``: the arms read the other way round, the legs as they were)."""
     swap = {"l_": "r_", "r_": "l_"}
-    return {(swap[k[:2]] + k[2:] if k[:2] in swap else k): v for k, v in joints.items()}
+    names = {n for limb in limbs for n in LIMB_JOINTS[limb]}
+
+    def turned(k):  # every sided joint when both limbs are (the hands' and feet's too)
+        return k[:2] in swap and (set(limbs) >= set(LIMB_JOINTS) or k[2:] in names)
+
+    return {(swap[k[:2]] + k[2:] if turned(k) else k): v for k, v in joints.items()}
 
 
 def hull_frame(occupancy: np.ndarray, origin, voxel_size: float):

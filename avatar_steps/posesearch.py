@@ -178,27 +178,41 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         f = _fit(Hypothesis(h.name, state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
         if f is not None:
             h.final_cost, h.feet_outside = float(f.cost[-1]), facing.feet_outside(f.vertices, cameras, fields)
-            finals.append((h.final_cost * (1.0 + h.feet_outside), h.name, f))
+            h.implausible = facing.implausible(f.joints, f.vertices)
+            finals.append((h.final_cost * (1.0 + h.feet_outside), h, f))
+
+    def turned(h, limbs=("arms", "legs")):
+        tw = twin(h, frame[0], limbs)
+        if tw.name not in {t.name for t in tried}:
+            tried.append(tw)
+            if short(tw):
+                final(tw)
 
     for i, lead in enumerate(finalists(ranked, facings)):
         h = refine_arms(lead, short, tried)
         final(h)
         if i == 0:
-            tw = twin(h, frame[0])
-            tried.append(tw)
-            if short(tw):
-                final(tw)
+            turned(h)
+    # A finalist no person could stand as (facing.implausible) gets the starts that would mend
+    # it: its arms' or its legs' sides exchanged where its torso turned half a turn between them,
+    # its twin where a knee or a foot points backwards; the winner is a plausible body wherever
+    # one was fitted (silhouettes alone cannot tell a body from its twin at few views).
+    for _, h, _ in list(finals):
+        if any(x.startswith("torso") for x in h.implausible):
+            turned(h, ("arms",))
+            turned(h, ("legs",))
+        elif h.implausible:
+            turned(h)
     if not finals:
         raise ValueError("no posed body model gives a finite projection in every view")
-    _, winner, final = min(finals, key=lambda c: c[0])
+    plausible = [c for c in finals if not c[1].implausible]
+    _, best, final = min(plausible or finals, key=lambda c: c[0])
+    winner = best.name
     sil = reference.silhouettes(final.vertices, body_mod.rig().faces, cameras)
     iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
     inside = float(np.mean([(a & m).sum() / max(a.sum(), 1) for a, m in zip(sil, masks)]))
     J = final.joints
-    left = np.asarray(J["l_hip"]) - np.asarray(J["r_hip"])
-    fwd = np.cross(left, [0.0, 1.0, 0.0])
-    fwd[1] = 0.0
-    fwd /= max(np.linalg.norm(fwd), 1e-12)
+    fwd = facing.pelvis_forward(J)
     y0 = frame[0]
     return PoseSearch(
         {k: np.asarray(v, float) for k, v in J.items()},
@@ -213,6 +227,7 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
                 "rms_px": h.rms_px,
                 "final_cost": h.final_cost,
                 "feet_outside": h.feet_outside,
+                "implausible": h.implausible,
             }
             for h in tried
         ],
@@ -267,8 +282,10 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
             else float("inf")
             for f in fits
         ]
-        sk.sides = {"as_read": cost[0], "mirrored": cost[1]}
-        if cost[0] <= cost[1]:
+        # A skeleton whose arms or legs are read the wrong way round is searched, whatever its cost.
+        odd = facing.implausible(fits[0].joints, fits[0].vertices) if fits[0] is not None else []
+        sk.sides = {"as_read": cost[0], "mirrored": cost[1], "implausible": odd}
+        if cost[0] <= cost[1] and not odd:
             sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
             return sk
     try:

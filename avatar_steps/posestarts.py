@@ -12,7 +12,7 @@ left side's (the right side's mirrored).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -53,6 +53,7 @@ class Hypothesis:
     feet_outside: float | None = None  # share of the finalist's foot vertices outside a silhouette
     yaw: float | None = None  # the facing it starts from (degrees about +Y), for the chest's starts
     arms: str = ""  # the sides ("L", "R", "LR") an arm alternative put elsewhere
+    implausible: list = field(default_factory=list)  # facing.implausible of the finalist's fitted body
 
 
 @lru_cache(maxsize=8)
@@ -163,17 +164,20 @@ def arm_alternatives(h: Hypothesis, done: str = "") -> list:
     return out
 
 
-def twin(h: Hypothesis, floor_y: float) -> Hypothesis:
+def twin(h: Hypothesis, floor_y: float, limbs=("arms", "legs")) -> Hypothesis:
     """A start facing the other way from ``h``'s fitted body: the reference aligned to its joints
     with left and right exchanged (:func:`avatar_steps.facing.mirrored`), so that every joint
     stays where it is. At few views the two cast nearly the same silhouettes; only the feet and
-    the profile tell them apart."""
+    the profile tell them apart. ``limbs=("arms",)`` or ``("legs",)``: only those exchanged, for
+    a body whose torso turned half a turn between its legs and its arms."""
     from avatar_steps import reference
 
     J = {k: np.asarray(v, float) for k, v in h.result.joints.items()}
     ref = reference.make_reference()
-    al = reference.align(ref, facing.mirrored(J), float(J["head_top"][1] - floor_y))
-    return Hypothesis(f"{h.name.split(',')[0]}, turned", aligned_start(ref, al))
+    al = reference.align(ref, facing.mirrored(J, limbs), float(J["head_top"][1] - floor_y))
+    both = set(limbs) >= {"arms", "legs"}
+    name = f"{h.name.split(',')[0]}, turned" if both else f"{h.name}, {' and '.join(limbs)} exchanged"
+    return Hypothesis(name, aligned_start(ref, al))
 
 
 def aligned_start(ref, al) -> dict:

@@ -7,6 +7,7 @@ import pytest
 import yaml
 from conftest import REPO
 
+from avatar_steps import body as body_mod
 from avatar_steps import evaluate, hull, pieces, pipeline, posesearch, skeleton, synthetic
 from avatar_steps import facing as facing_mod
 
@@ -145,3 +146,51 @@ def test_each_arm_is_put_where_it_is_held():
     errors = skeleton.joint_errors(ps.joints, ds.body.joints)
     assert _mpjpe(ps.joints, ds.body.joints) <= 0.02 and max(errors.values()) <= 0.05, (ps.winner, errors)
     assert evaluate.swapped_limbs(ps.joints, ds.body.joints) == []
+
+
+@pytest.mark.parametrize("name", ["wolf", "step", "sit_on_air", "turned_torso", "lean", "arms_crossed"])
+def test_what_no_standing_person_does(name):
+    """facing.implausible names nothing on the true bodies of the specs (a knee bent 40 degrees,
+    a torso turned, a lean), and names the body read the wrong way round: facing backwards (its
+    knees and feet), or with its arms' or its legs' sides alone exchanged (its torso)."""
+    p = REPO / "datasets_synthetic" / f"{name}.yaml"
+    spec = synthetic.parse_spec(yaml.safe_load(p.read_text()), p)
+    b = body_mod.make_body(spec.shape, spec.pose, spec.yaw_deg)
+    J, V = b.joints, b.vertices
+    assert facing_mod.implausible(J, V) == []
+    # Reflected through its own coronal plane: what the twin facing backwards would have to be
+    # to cast the same silhouettes, its knees and feet the wrong way.
+    f = facing_mod.pelvis_forward(J)
+    c = np.asarray(J["HumanoidRoot"], float)
+
+    def reflect(P):
+        P = np.asarray(P, float)
+        return P - 2.0 * np.outer((P.reshape(-1, 3) - c) @ f, f).reshape(P.shape)
+
+    turned = facing_mod.implausible({k: reflect(v) for k, v in J.items()}, reflect(V))
+    assert "l foot pointing backwards" in turned and "r foot pointing backwards" in turned, turned
+    for limbs in (("arms",), ("legs",)):
+        odd = facing_mod.implausible(facing_mod.mirrored(J, limbs))
+        assert any(x.startswith("torso turned") for x in odd), (limbs, odd)
+
+
+def test_a_skeleton_with_its_legs_read_the_wrong_way_round_is_mended(tmp_path):
+    """Calibration member 68 at 4 views: the geometric skeleton reads the legs the other way
+    round from the arms. As read, its feet point backwards; its twin facing the other way has
+    the arms' sides exchanged, and won on cost (each wrist 40 cm off). The torso turned half a
+    turn over the hips names the twin implausible, and the start with the legs alone exchanged
+    fits best of all."""
+    from avatar_steps import io, population
+    from avatar_steps.dataset import Dataset
+
+    rel = "datasets_synthetic/population.yaml"
+    spec = synthetic.parse_spec(population.population_member(io.read_yaml(REPO / rel), 68, rel), rel)
+    ds = synthetic.render_spec(spec)
+    synthetic.write_dataset(ds, spec, tmp_path / "pop_68", rel)
+    # Through the segmentation, as a user's run: on the true masks another start wins.
+    rec = pipeline.run_pipeline(Dataset(tmp_path / "pop_68"), pipeline.Options(resolution=128, views=4), avatar=False)
+    sk = rec.pose.skeleton
+    assert isinstance(sk, skeleton.Skeleton), sk
+    assert evaluate.swapped_limbs(sk.joints, ds.body.joints) == [], sk.search["winner"]
+    assert _mpjpe(sk.joints, ds.body.joints) <= 0.05
+    assert facing_mod.implausible(sk.joints) == []
