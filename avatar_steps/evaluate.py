@@ -62,31 +62,52 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 
     return np.einsum("nk,nkd->nd", w, tri[f])
 
 
-_TRUTH_SAMPLES: dict = {}
+# The last truth measured against (an evaluation measures up to seven surfaces of a run against
+# the same ground truth): its samples, its ray-casting scene (Open3D builds the BVH at the first
+# query, 0.15 s for the population's 400 000 triangles) and the metrics of every mesh measured.
+_TRUTH: dict = {}
 
 
-def _truth_samples(vertices, faces, n: int, seed: int) -> np.ndarray:
-    """:func:`sample_surface` of the truth, kept for the last truth: an evaluation measures up
-    to seven surfaces of a run against the same ground truth, with the same samples."""
+def _digest(vertices, faces) -> str:
     import hashlib
 
     V, F = np.ascontiguousarray(vertices, np.float64), np.ascontiguousarray(faces, np.int64)
-    key = (hashlib.sha1(V.tobytes() + F.tobytes()).hexdigest(), n, seed)
-    if key not in _TRUTH_SAMPLES:
-        _TRUTH_SAMPLES.clear()
-        _TRUTH_SAMPLES[key] = sample_surface(V, F, n, seed)
-        _TRUTH_SAMPLES[key].setflags(write=False)
-    return _TRUTH_SAMPLES[key]
+    return hashlib.sha1(V.tobytes() + F.tobytes()).hexdigest()
 
 
-def distance_to(vertices, faces, points) -> np.ndarray:
-    """(n,) float64: each point's exact distance (metres) to the mesh's nearest triangle, with Open3D."""
+def _truth(vertices, faces) -> dict:
+    key = _digest(vertices, faces)
+    if _TRUTH.get("key") != key:
+        _TRUTH.clear()
+        _TRUTH.update(key=key, V=np.asarray(vertices, np.float64), F=np.asarray(faces), samples={}, scene=None, metrics={})
+    return _TRUTH
+
+
+def _truth_samples(vertices, faces, n: int, seed: int) -> np.ndarray:
+    """:func:`sample_surface` of the truth, kept for the last truth (read-only)."""
+    t = _truth(vertices, faces)
+    if (n, seed) not in t["samples"]:
+        t["samples"][n, seed] = sample_surface(t["V"], np.asarray(faces, np.int64), n, seed)
+        t["samples"][n, seed].setflags(write=False)
+    return t["samples"][n, seed]
+
+
+def _scene(vertices, faces):
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32))
     )
+    return scene
+
+
+def distance_to(vertices, faces, points, scene=None) -> np.ndarray:
+    """(n,) float64: each point's exact distance (metres) to the mesh's nearest triangle, with Open3D
+    (``scene``: the mesh's ray-casting scene, made once for many calls)."""
+    import open3d as o3d
+
+    scene = _scene(vertices, faces) if scene is None else scene
     return scene.compute_distance(o3d.core.Tensor(np.asarray(points, np.float32))).numpy().astype(np.float64)
 
 
@@ -98,20 +119,29 @@ def surface_metrics(
     Points are sampled uniformly by area on both surfaces; each is measured to
     the other surface exactly (point to triangle). ``surface_mean_m``,
     ``surface_p95_m``, ``surface_max_m`` pool both directions; ``fscore_1cm`` is
-    the harmonic mean of the shares within ``threshold`` each way.
+    the harmonic mean of the shares within ``threshold`` each way. The same mesh measured
+    again against the same truth gets the same numbers without measuring (a run's avatar is
+    one of its candidates).
     """
+    t = _truth(truth_vertices, truth_faces)
+    key = (_digest(vertices, faces), n, seed, threshold)
+    if key in t["metrics"]:
+        return dict(t["metrics"][key])
     a = sample_surface(vertices, faces, n, seed)
     b = _truth_samples(truth_vertices, truth_faces, n, seed + 1)
-    d_ab = distance_to(truth_vertices, truth_faces, a)  # mesh -> truth (precision)
+    if t["scene"] is None:
+        t["scene"] = _scene(truth_vertices, truth_faces)
+    d_ab = distance_to(None, None, a, scene=t["scene"])  # mesh -> truth (precision)
     d_ba = distance_to(vertices, faces, b)  # truth -> mesh (recall)
     d = np.concatenate([d_ab, d_ba])
     p, r = float((d_ab < threshold).mean()), float((d_ba < threshold).mean())
-    return {
+    t["metrics"][key] = {
         "surface_mean_m": float(d.mean()),
         "surface_p95_m": float(np.percentile(d, 95)),
         "surface_max_m": float(d.max()),
         "fscore_1cm": 2 * p * r / (p + r) if p + r > 0 else 0.0,
     }
+    return dict(t["metrics"][key])
 
 
 def cluster_vertices(vertices: np.ndarray, faces: np.ndarray, cell: float):
