@@ -55,13 +55,13 @@ def pelvis_forward(joints: dict) -> np.ndarray:
 
 def implausible(joints: dict, vertices: np.ndarray | None = None) -> list:
     """What a fitted standing body does that no person can (empty when nothing): the shoulders'
-    left-right turned against the hips' (:data:`MAX_TORSO_TWIST_DEG`), a knee bent backwards
-    (:data:`MIN_KNEE_BEND`), a foot pointing backwards (:data:`MIN_FOOT_COS`; with
+    left-right turned against the hips' (:data:`MAX_TORSO_TWIST_DEG`), both knees bent
+    backwards (:data:`MIN_KNEE_BEND`), both feet pointing backwards (:data:`MIN_FOOT_COS`; with
     ``vertices``, the model's mesh (N, 3) world, whose foot parts give the feet).
 
     Silhouettes cannot tell these from the truth at few views (a body facing backwards casts
     nearly the same ones, and so does one whose arms alone are read the other way round), but
-    the joints can: each is one line, such as ``"l knee bent backwards"``.
+    the joints can: each is one line, such as ``"both knees bent backwards"``.
     """
     J = {k: np.asarray(v, float) for k, v in joints.items()}
     out = []
@@ -72,17 +72,23 @@ def implausible(joints: dict, vertices: np.ndarray | None = None) -> list:
         out.append(f"torso turned {twist:.0f} degrees over the hips")
     fwd = pelvis_forward(J)
     rig = body_mod.rig() if vertices is not None else None
+    knees, feet = [], []
     for s in "lr":
         hip, knee, ankle = J[f"{s}_hip"], J[f"{s}_knee"], J[f"{s}_ankle"]
         d = ankle - hip
         t = float(np.clip((knee - hip) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
-        if float((knee - hip - t * d) @ fwd) / max(float(np.linalg.norm(d)), 1e-12) < MIN_KNEE_BEND:
-            out.append(f"{s} knee bent backwards")
+        knees.append(float((knee - hip - t * d) @ fwd) / max(float(np.linalg.norm(d)), 1e-12) < MIN_KNEE_BEND)
         if rig is not None:
             foot = np.asarray(vertices, float)[rig.parts == body_mod.PARTS.index(f"{s}_foot")].mean(0) - ankle
             foot[1] = 0.0
-            if float(foot @ fwd) < MIN_FOOT_COS * float(np.linalg.norm(foot)):
-                out.append(f"{s} foot pointing backwards")
+            feet.append(float(foot @ fwd) < MIN_FOOT_COS * float(np.linalg.norm(foot)))
+    # Both of them: a body facing backwards has both legs the wrong way, while one leg the fit
+    # could not place (under a skirt, 57 cm off at the ankle on evaluation member 17) may end
+    # with its knee behind.
+    if all(knees):
+        out.append("both knees bent backwards")
+    if feet and all(feet):
+        out.append("both feet pointing backwards")
     return out
 
 

@@ -168,7 +168,7 @@ def test_what_no_standing_person_does(name):
         return P - 2.0 * np.outer((P.reshape(-1, 3) - c) @ f, f).reshape(P.shape)
 
     turned = facing_mod.implausible({k: reflect(v) for k, v in J.items()}, reflect(V))
-    assert "l foot pointing backwards" in turned and "r foot pointing backwards" in turned, turned
+    assert "both feet pointing backwards" in turned, turned
     for limbs in (("arms",), ("legs",)):
         odd = facing_mod.implausible(facing_mod.mirrored(J, limbs))
         assert any(x.startswith("torso turned") for x in odd), (limbs, odd)
