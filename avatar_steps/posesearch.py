@@ -142,8 +142,8 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     start : the geometric skeleton's aligned reference (``aligned.json``'s fields), or None.
 
     Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit on views at
-    :data:`SEARCH_SCALE`; the best of the two leading facings (:func:`finalists`) and the
-    leader's :func:`twin` are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
+    :data:`SEARCH_SCALE`; the best of the two leading facings (:func:`finalists`) and each one's
+    :func:`twin` are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
     its feet outside the silhouettes (:func:`avatar_steps.facing.feet_outside`), wins. Raises ValueError when no hypothesis
     gives a finite body (cameras that do not look at the hull).
     """
@@ -168,8 +168,10 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     if not ranked:
         raise ValueError("no posed body model gives a finite projection in every view")
     # The two leading facings, each refined alike: its arms put elsewhere (refine_arms), then
-    # fitted on at full size; and the leader's twin facing the other way. Refining only the
-    # leader would hand it the win: a short fit can rank a body facing backwards first.
+    # fitted on at full size; and each one's twin facing the other way. Refining only the
+    # leader would hand it the win: a short fit can rank a body facing backwards first; and
+    # the second's twin too (fresh members at 4 views were won by a second finalist facing
+    # backwards whose twin was never fitted).
     fields = mapping.silhouette_fields(masks)
     finals = []
     facings = [h.yaw for h in tried if h.yaw is not None]
@@ -188,11 +190,10 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
             if short(tw):
                 final(tw)
 
-    for i, lead in enumerate(finalists(ranked, facings)):
+    for lead in finalists(ranked, facings):
         h = refine_arms(lead, short, tried)
         final(h)
-        if i == 0:
-            turned(h)
+        turned(h)
     # A finalist no person could stand as (facing.implausible) gets the starts that would mend
     # it: its arms' or its legs' sides exchanged where its torso turned half a turn between them,
     # its twin where a knee or a foot points backwards; the winner is a plausible body wherever
