@@ -174,23 +174,42 @@ def test_what_no_standing_person_does(name):
         assert any(x.startswith("torso turned") for x in odd), (limbs, odd)
 
 
-def test_a_skeleton_with_its_legs_read_the_wrong_way_round_is_mended(tmp_path):
-    """Calibration member 68 at 4 views: the geometric skeleton reads the legs the other way
-    round from the arms. As read, its feet point backwards; its twin facing the other way has
-    the arms' sides exchanged, and won on cost (each wrist 40 cm off). The torso turned half a
-    turn over the hips names the twin implausible, and the start with the legs alone exchanged
-    fits best of all."""
+def _population_pose(tmp_path, member: int, views: int):
+    """The pose stage of population member ``member`` (beyond the spec's 100 too: each member is
+    drawn from its own stream) at ``views`` views, 128^3, through the segmentation as a user's
+    run: (skeleton, the true body)."""
     from avatar_steps import io, population
     from avatar_steps.dataset import Dataset
 
     rel = "datasets_synthetic/population.yaml"
-    spec = synthetic.parse_spec(population.population_member(io.read_yaml(REPO / rel), 68, rel), rel)
+    data = io.read_yaml(REPO / rel)
+    data["population"]["count"] = max(int(data["population"]["count"]), member + 1)
+    spec = synthetic.parse_spec(population.population_member(data, member, rel), rel)
     ds = synthetic.render_spec(spec)
-    synthetic.write_dataset(ds, spec, tmp_path / "pop_68", rel)
-    # Through the segmentation, as a user's run: on the true masks another start wins.
-    rec = pipeline.run_pipeline(Dataset(tmp_path / "pop_68"), pipeline.Options(resolution=128, views=4), avatar=False)
-    sk = rec.pose.skeleton
-    assert isinstance(sk, skeleton.Skeleton), sk
-    assert evaluate.swapped_limbs(sk.joints, ds.body.joints) == [], sk.search["winner"]
-    assert _mpjpe(sk.joints, ds.body.joints) <= 0.05
+    synthetic.write_dataset(ds, spec, tmp_path / spec.name, rel)
+    rec = pipeline.run_pipeline(
+        Dataset(tmp_path / spec.name), pipeline.Options(resolution=128, views=views), avatar=False
+    )
+    assert isinstance(rec.pose.skeleton, skeleton.Skeleton), rec.pose.skeleton
+    return rec.pose.skeleton, ds.body
+
+
+def test_a_skeleton_with_its_legs_read_the_wrong_way_round_is_mended(tmp_path):
+    """Calibration member 68 at 4 views: the geometric skeleton reads the legs the other way
+    round from the arms. As read, its feet point backwards; its twin facing the other way has
+    the arms' sides exchanged, and won on cost (each wrist a metre off, 30.8 cm MPJPE). The
+    torso turned half a turn over the hips names the twin implausible, and the start with the
+    legs alone exchanged fits best of all (3.0 cm)."""
+    sk, body = _population_pose(tmp_path, 68, 4)
+    assert evaluate.swapped_limbs(sk.joints, body.joints) == [], sk.search["winner"]
+    assert _mpjpe(sk.joints, body.joints) <= 0.05
     assert facing_mod.implausible(sk.joints) == []
+
+
+def test_the_second_finalist_gets_its_twin(tmp_path):
+    """Member 103 (drawn beyond the population's 100) at 4 views: the second finalist faces
+    backwards and has the lowest raised cost; with the leader's twin only it won (arms and legs
+    swapped, 50 cm MPJPE); its own twin faces the right way and wins (4.0 cm)."""
+    sk, body = _population_pose(tmp_path, 103, 4)
+    assert evaluate.swapped_limbs(sk.joints, body.joints) == [], sk.search["winner"]
+    assert _mpjpe(sk.joints, body.joints) <= 0.06
