@@ -56,12 +56,19 @@ def test_the_search_tells_left_from_right(wolf_views, wolf):
     ps = posesearch.search_pose(cams, masks, occ, h.grid.origin, h.grid.voxel_size)
     assert _mpjpe(ps.joints, truth) <= 0.03
     assert evaluate.swapped_limbs(ps.joints, truth) == []
-    # The body facing the other way fitted worse: the ranking of the facings is not a tie.
-    facing = ps.winner.split(",")[0]
+    # The body facing the other way fitted worse: the ranking of the facings is not a tie. A
+    # twin ("yaw 180, turned") faces the other way from the start it is named after (yaw 0).
+
+    def facing_of(name):
+        f = name.split(",")[0]
+        return f"yaw {(int(f[4:]) + 180) % 360}" if f.startswith("yaw ") and "turned" in name else f
+
+    facing = facing_of(ps.winner)
     best = {}
     for x in ps.hypotheses:
-        f = x["name"].split(",")[0]
-        best[f] = min(best.get(f, np.inf), x["cost"])
+        if "exchanged" not in x["name"]:
+            f = facing_of(x["name"])
+            best[f] = min(best.get(f, np.inf), x["cost"])
     others = [c for f, c in best.items() if f != facing]
     assert others and min(others) > 1.3 * best[facing], ps.hypotheses
 
