@@ -79,9 +79,7 @@ def _truth(vertices, faces) -> dict:
     key = _digest(vertices, faces)
     if _TRUTH.get("key") != key:
         _TRUTH.clear()
-        _TRUTH.update(
-            key=key, V=np.asarray(vertices, np.float64), F=np.asarray(faces), samples={}, scene=None, metrics={}
-        )
+        _TRUTH.update(key=key, V=np.asarray(vertices, np.float64), samples={}, scene=None, metrics={})
     return _TRUTH
 
 
