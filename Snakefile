@@ -38,6 +38,11 @@ include: "workflow/rules/evaluate.smk"
 include: "workflow/rules/report.smk"
 
 
+if config.get("fuse", False):
+
+    include: "workflow/rules/fused.smk"
+
+
 rule all:
     input:
         all_targets(),

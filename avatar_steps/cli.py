@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import argparse
 import errno
+import importlib.util
 import re
 import shutil
 import signal
 import sys
 import threading
+import time
 import traceback
 import warnings
 from pathlib import Path
@@ -50,26 +52,30 @@ def cmd_guard(args) -> None:
     files are empty) and the command succeeds; the first refusal is kept in RUN/FAILED.json.
     Only a refusal (bad input) is turned into a stand-in: any other failure fails the job.
     """
-    run = Path(args.run)
-    marker = run / rf.FAILED
     cmd = list(args.command)
     if cmd and cmd[0] == "--":
         cmd = cmd[1:]
+    guarded(Path(args.run), cmd, args.outputs)
+
+
+def guarded(run: Path, cmd: list, outputs=()) -> None:
+    """Run the stage ``cmd`` (a subcommand's argv, or a workflow script's path and argv) in this
+    process as ``guard`` does: a refusal, or one earlier in the run, stands in for ``outputs``."""
+    marker = run / rf.FAILED
     if cmd[:1] == ["hull"] and marker.is_file():  # the hull starts the run again: a stale refusal
         marker.unlink()
     if marker.is_file():
         msg = io.read_json(marker).get("error", "an earlier stage failed")
         info(f"skipped: {msg}")
     else:
-        stage = build_parser().parse_args(cmd)
         try:
-            stage.func(stage)
+            run_stage(cmd)
             return
         except InputError as e:
             print(f"error: {e}", file=sys.stderr)
             msg = str(e)
         io.write_json(marker, {"stage": cmd[0], "error": msg})
-    for o in args.outputs:
+    for o in outputs:
         p = Path(o)
         if p.exists():
             continue
@@ -81,6 +87,49 @@ def cmd_guard(args) -> None:
         else:
             p.parent.mkdir(parents=True, exist_ok=True)
             p.write_bytes(b"")
+
+
+def run_stage(cmd: list) -> None:
+    """A subcommand's argv, or a workflow script (``PATH.py ARGS``: its ``main(argv)``)."""
+    if not cmd[0].endswith(".py"):
+        stage = build_parser().parse_args(cmd)
+        stage.func(stage)
+        return
+    spec = importlib.util.spec_from_file_location(Path(cmd[0]).stem, cmd[0])
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    rc = script.main(cmd[1:])
+    if rc:
+        raise RuntimeError(f"{cmd[0]} ended with status {rc}")
+
+
+STAGE_SEPARATOR, OUTPUTS_MARK = "::", "@@"
+
+
+def cmd_batch(args) -> None:
+    """A run's stages one after another in one process (the workflow's fused job, ``fuse``):
+    the imports, the model data and the GL context are paid once instead of once a stage.
+
+    STAGES is each stage's command line (as its rule runs it), separated by ``::``. A stage
+    that ends in ``@@`` and its outputs is run as ``guard`` runs it (keep_failed): a refusal
+    stands in for those outputs and lets the later stages stand in for theirs; any other stage
+    that fails stops the batch, with the failure's one line."""
+    words, stages = list(args.stages), []
+    if words and words[0] == "--":
+        words = words[1:]
+    while words:
+        n = words.index(STAGE_SEPARATOR) if STAGE_SEPARATOR in words else len(words)
+        stage, words = words[:n], words[n + 1 :]
+        m = stage.index(OUTPUTS_MARK) if OUTPUTS_MARK in stage else len(stage)
+        if stage[:m]:
+            stages.append((stage[:m], stage[m + 1 :] if m < len(stage) else None))
+    for cmd, outputs in stages:
+        t = time.perf_counter()
+        if outputs is None:
+            run_stage(cmd)
+        else:
+            guarded(Path(args.run), cmd, outputs)
+        info(f"stage {Path(cmd[0]).stem}: {time.perf_counter() - t:.2f} s")
 
 
 class Parser(argparse.ArgumentParser):
@@ -104,6 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--outputs", nargs="*", default=[])
     p.add_argument("command", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_guard)
+    p = sub.add_parser("batch", help="run a run's stages in one process (the workflow's fused job)")
+    p.add_argument("--run", required=True)
+    p.add_argument("stages", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_batch)
     return ap
 
 

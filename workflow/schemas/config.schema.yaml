@@ -87,6 +87,10 @@ properties:
     description: make each run's figures (pose, reference, avatar, animation); false for large sweeps
     type: boolean
     default: true
+  fuse:
+    description: run each run's stages after the silhouettes as one job (one process); a sweep's throughput, not the caching of single stages
+    type: boolean
+    default: false
   keep_failed:
     description: keep going past a run a stage refuses, recording it (sweeps)
     type: boolean
