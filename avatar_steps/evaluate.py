@@ -18,15 +18,12 @@ from avatar_steps.hull import Grid
 HULL_MAX_FACES = 200_000
 
 
-def voxelize_mesh(vertices: np.ndarray, faces: np.ndarray, grid: Grid) -> np.ndarray:
-    """Occupancy (bool [nx, ny, nz]) of a closed mesh sampled at the grid's voxel centres."""
+def voxelize_mesh(vertices: np.ndarray, faces: np.ndarray, grid: Grid, truth: bool = False) -> np.ndarray:
+    """Occupancy (bool [nx, ny, nz]) of a closed mesh sampled at the grid's voxel centres
+    (``truth``: a ground truth, whose ray-casting scene is kept for its surface metrics)."""
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
-    mesh = o3d.t.geometry.TriangleMesh(
-        o3d.core.Tensor(np.asarray(vertices, np.float32)), o3d.core.Tensor(np.asarray(faces, np.int32))
-    )
-    scene.add_triangles(mesh)
+    scene = truth_scene(vertices, faces) if truth else _scene(vertices, faces)
     xs, ys, zs = (grid.centers(a) for a in range(3))
     out = np.zeros(grid.shape, bool)
     # Slabs of X planes, a few million points each, to bound the memory at fine grids.
@@ -62,10 +59,13 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 
     return np.einsum("nk,nkd->nd", w, tri[f])
 
 
-# The last truth measured against (an evaluation measures up to seven surfaces of a run against
-# the same ground truth): its samples, its ray-casting scene (Open3D builds the BVH at the first
-# query, 0.15 s for the population's 400 000 triangles) and the metrics of every mesh measured.
-_TRUTH: dict = {}
+# The last truths measured against (an evaluation measures up to seven surfaces of a run against
+# the same ground truth, and the body under the clothes against another; the error map and the
+# hull's voxels of a fused job measure against them too): their samples, their ray-casting
+# scenes (Open3D builds the BVH at the first query, 0.15 s for the population's 400 000
+# triangles) and the metrics of every mesh measured.
+_TRUTHS: dict = {}
+_KEPT_TRUTHS = 2
 
 
 def _digest(vertices, faces) -> str:
@@ -77,10 +77,19 @@ def _digest(vertices, faces) -> str:
 
 def _truth(vertices, faces) -> dict:
     key = _digest(vertices, faces)
-    if _TRUTH.get("key") != key:
-        _TRUTH.clear()
-        _TRUTH.update(key=key, V=np.asarray(vertices, np.float64), samples={}, scene=None, metrics={})
-    return _TRUTH
+    if key not in _TRUTHS:
+        while len(_TRUTHS) >= _KEPT_TRUTHS:
+            _TRUTHS.pop(next(iter(_TRUTHS)))
+        _TRUTHS[key] = dict(V=np.asarray(vertices, np.float64), F=faces, samples={}, scene=None, metrics={})
+    return _TRUTHS[key]
+
+
+def truth_scene(vertices, faces):
+    """The ray-casting scene of a ground-truth mesh, built once for the last truths measured."""
+    t = _truth(vertices, faces)
+    if t["scene"] is None:
+        t["scene"] = _scene(vertices, faces)
+    return t["scene"]
 
 
 def _truth_samples(vertices, faces, n: int, seed: int) -> np.ndarray:
@@ -129,9 +138,7 @@ def surface_metrics(
         return dict(t["metrics"][key])
     a = sample_surface(vertices, faces, n, seed)
     b = _truth_samples(truth_vertices, truth_faces, n, seed + 1)
-    if t["scene"] is None:
-        t["scene"] = _scene(truth_vertices, truth_faces)
-    d_ab = distance_to(None, None, a, scene=t["scene"])  # mesh -> truth (precision)
+    d_ab = distance_to(None, None, a, scene=truth_scene(truth_vertices, truth_faces))  # mesh -> truth (precision)
     d_ba = distance_to(vertices, faces, b)  # truth -> mesh (recall)
     d = np.concatenate([d_ab, d_ba])
     p, r = float((d_ab < threshold).mean()), float((d_ba < threshold).mean())

@@ -47,4 +47,5 @@ datasets:
 views: [4, 6, 8, 16]
 resolutions: [64, 128]
 keep_failed: true
+fuse: true           # each run's stages as one job (one process): the sweep's throughput
 results: results/population

@@ -7,4 +7,5 @@ datasets:
 views: [2, 3, 4, 6, 8, 12, 16]
 resolutions: [32, 64, 128, 256]
 keep_failed: true
+fuse: true           # each run's stages as one job (one process): the sweep's throughput
 results: results/sweep

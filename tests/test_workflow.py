@@ -101,6 +101,7 @@ def test_sweep_keeps_going_past_a_refused_run(tmp_path):
     rows = list(csv.DictReader(open(res / "summary.csv")))
     assert len(rows) == 2 and any(r.get("failed") for r in rows)
     # The same sweep with each run's stages as one job (fuse): the same files, the same numbers.
+    (tmp_path / "fused").mkdir()
     cfg2, res2 = _wolf_config(tmp_path / "fused", [64], views=[2, 4], keep_failed=True, fuse=True)
     p = _snakemake(cfg2)
     assert p.returncode == 0, p.stderr[-3000:]
@@ -112,7 +113,8 @@ def test_sweep_keeps_going_past_a_refused_run(tmp_path):
         assert files == sorted(f.relative_to(b) for f in b.rglob("*") if f.is_file())
         for f in files:
             if f.suffix == ".json":
-                assert _untimed(json.loads((a / f).read_text())) == _untimed(json.loads((b / f).read_text())), f
+                fused = (b / f).read_text().replace(str(res2), str(res))  # paths named in errors
+                assert _untimed(json.loads((a / f).read_text())) == _untimed(json.loads(fused)), f
             elif f.suffix in (".ply", ".npz", ".glb", ".obj", ".mtl") or f.parts[0] == "masks":
                 assert (a / f).read_bytes() == (b / f).read_bytes(), f
     assert len(files) > 40  # the 4-view run: every stage's outputs and figures
@@ -121,9 +123,9 @@ def test_sweep_keeps_going_past_a_refused_run(tmp_path):
 
 
 def _untimed(x):
-    """A JSON value without its times (``timings_s``, ``elapsed_s``, ...), which differ run to run."""
+    """A JSON value without its times (``timings_s``, ``elapsed_s``, any ``*_s``), which differ run to run."""
     if isinstance(x, dict):
-        return {k: _untimed(v) for k, v in x.items() if not any(w in k for w in ("time", "elapsed", "_s_"))}
+        return {k: _untimed(v) for k, v in x.items() if not (k.endswith("_s") or any(w in k for w in ("time", "timing", "elapsed")))}
     if isinstance(x, list):
         return [_untimed(v) for v in x]
     return x

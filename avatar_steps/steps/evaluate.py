@@ -38,7 +38,7 @@ def hull_metrics(ds: Dataset, occ, origin, vs) -> dict:
         return {}
     gv, gf, _, _ = io.read_mesh(gt_mesh, field="ground truth")
     grid = hull_mod.Grid(np.asarray(origin), float(vs), occ.shape)
-    truth = evaluate.voxelize_mesh(gv, gf, grid)
+    truth = evaluate.voxelize_mesh(gv, gf, grid, truth=True)
     return evaluate.hull_scores(occ, truth)
 
 

@@ -170,7 +170,7 @@ def cmd_avatar_figures(args) -> None:
     gt = ds.root / "gt" / "mesh.ply"
     if gt.is_file():
         gv, gf, _, _ = io.read_mesh(gt)
-        d = evaluate.distance_to(gv, gf, V)
+        d = evaluate.distance_to(None, None, V, scene=evaluate.truth_scene(gv, gf))
         with io.atomic_path(out / "error_map.png") as tmp:
             figures.error_map(V, F, d, cams, tmp, title=f"{name}: avatar, distance to the truth")
     info(f"figures in {out}")
