@@ -80,7 +80,7 @@ def _truth(vertices, faces) -> dict:
     if key not in _TRUTHS:
         while len(_TRUTHS) >= _KEPT_TRUTHS:
             _TRUTHS.pop(next(iter(_TRUTHS)))
-        _TRUTHS[key] = dict(V=np.asarray(vertices, np.float64), F=faces, samples={}, scene=None, metrics={})
+        _TRUTHS[key] = dict(V=np.asarray(vertices, np.float64), samples={}, scene=None, metrics={})
     return _TRUTHS[key]
 
 
