@@ -125,7 +125,11 @@ def test_sweep_keeps_going_past_a_refused_run(tmp_path):
 def _untimed(x):
     """A JSON value without its times (``timings_s``, ``elapsed_s``, any ``*_s``), which differ run to run."""
     if isinstance(x, dict):
-        return {k: _untimed(v) for k, v in x.items() if not (k.endswith("_s") or any(w in k for w in ("time", "timing", "elapsed")))}
+        return {
+            k: _untimed(v)
+            for k, v in x.items()
+            if not (k.endswith("_s") or any(w in k for w in ("time", "timing", "elapsed")))
+        }
     if isinstance(x, list):
         return [_untimed(v) for v in x]
     return x
