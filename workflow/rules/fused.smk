@@ -1,11 +1,12 @@
 # With `fuse: true`, a run's stages after the silhouettes are one job: `avatar_steps batch`
 # runs their commands one after another in one process, so that a sweep pays the imports, the
-# model data and the GL context once a run rather than once a stage (about half a sweep's job
-# time on two cores; docs/performance.md). Every stage's outputs are written as before, under
+# model data and the GL context once a run rather than once a stage (config/sweep.yaml: 35 jobs
+# instead of 455; docs/performance.md). Every stage's outputs are written as before, under
 # the same names, and the report is the same; what is lost is the caching of single stages.
 
 # The per-run rules in the pipeline's order, each with the command its rule runs (figures
-# where the config makes them).
+# where the config makes them); a rule's command changed there must change here too, which
+# tests/test_workflow.py checks by comparing the two ways' run folders.
 FUSED = [
     ("visual_hull", "hull {silhouettes} {run} --resolution {resolution} --views {views} {hull_flags}"),
     ("slice_moments", "slices {run}"),
