@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avatar_steps import convention, criteria, dataset, pipeline
+from avatar_steps import convention, criteria, dataset, pieces, pipeline
 from avatar_steps.criteria import (
     BORDER_MIN_PX,
     CAMERA_UNUSABLE_MISSING,
@@ -402,7 +402,18 @@ def check_dataset(
     # Pose and self-occlusion, on the all-view hull, when the data carve a consistent one.
     blocking = any(r.severity == "unusable" and r.code != "cut_by_frame" for r in reasons)
     if pose and n >= MIN_VIEWS and h_all is not None and h_all.occupancy.any() and not blocking:
-        reasons += _pose(h_all, cameras, views, summary)
+        h_pose = h_all
+        if not pieces.is_one_body(h_all.occupancy, h_all.grid.voxel_size):  # as the hull stage does
+            h_pose, kept = pieces.one_body_views(
+                lambda c, m, _: criteria.carve(c, m, resolution, margin_px)[0] or h_all,
+                frame.cams,
+                frame.masks,
+                None,
+                pipeline.MIN_POSE_VIEWS,
+            )
+            for i in sorted(set(range(n)) - set(kept)):
+                reasons.append(reason("view_cuts_body", "doubtful", criteria.CUTS_BODY, view=cameras[i].id))
+        reasons += _pose(h_pose, cameras, views, summary)
     elif pose:
         summary["pose"] = "not run (too few views, or no consistent hull)"
     reasons[:0] = view_reasons

@@ -370,3 +370,10 @@ def disagreement(cameras, missing, worst) -> list:
             views_affected=bad,
         )
     ]
+
+
+#: A view whose silhouette cuts the body (``pieces.one_body_views``): doubtful, the reconstruction leaves it out.
+CUTS_BODY = (
+    "with this view the hull is several bodies side by side, without it one person: its silhouette cuts "
+    "the body (a garment the colour of the background?); the reconstruction leaves it out"
+)

@@ -74,3 +74,42 @@ def check_one_body(occupancy: np.ndarray, vs: float) -> None:
             + ", ".join(f"{v * 1000:.1f}" for v in [parts[0], *others])
             + " litres)",
         )
+
+
+def is_one_body(occupancy: np.ndarray, vs: float) -> bool:
+    """Whether :func:`check_one_body` accepts the hull once its phantoms are dropped."""
+    try:
+        check_one_body(main_body(occupancy, vs)[0], vs)
+    except SkeletonError:
+        return False
+    return True
+
+
+def one_body_views(carve, cams, masks, options, min_views: int):
+    """The views whose hull is one person: all of them, or all but the one that cuts the body.
+
+    A garment the colour of the background plate, missed by one view's segmentation, can carve
+    a cut through the whole hull, leaving pieces side by side that :func:`check_one_body`
+    refuses as several bodies. Where the hull of all views is refused so, each view is left out
+    in turn: of the views whose leaving out makes the others' hull one person, the one that adds
+    the least volume is left out (the others carve nearly what all did). Separate bodies stay
+    apart whichever single view is left out; one is never left out below ``min_views``.
+
+    ``carve(cams, masks, options)`` gives the :class:`avatar_steps.hull.Hull` of views
+    (:func:`avatar_steps.pipeline.carve`). Returns (the hull, the indices of the views kept).
+    """
+    n = len(cams)
+    every = list(range(n))
+    h = carve(cams, masks, options)
+    if n <= min_views or is_one_body(h.occupancy, h.grid.voxel_size):
+        return h, every
+    found = []
+    for k in every:
+        keep = [i for i in every if i != k]
+        h_k = carve([cams[i] for i in keep], [masks[i] for i in keep], options)
+        if is_one_body(h_k.occupancy, h_k.grid.voxel_size):  # its box, so its voxel size, may differ
+            found.append((float(h_k.occupancy.sum() * h_k.grid.voxel_size**3), k, h_k, keep))
+    if not found:
+        return h, every
+    _, _, h_k, keep = min(found, key=lambda f: f[:2])
+    return h_k, keep

@@ -353,6 +353,7 @@ class Reconstruction:
     joints: dict | None = None  # the avatar's skeleton (of the fit, or the aligned reference)
     glb: object = None  # export.SkinnedAvatar
     timings: dict = field(default_factory=dict)
+    left_out: list = field(default_factory=list)  # ids of views left out (pieces.one_body_views)
 
     @property
     def skeleton(self):
@@ -376,18 +377,18 @@ def run_pipeline(ds: Dataset, options: Options = Options(), avatar: bool = True)
     cams_all, _ = dataset_cameras(ds, all_masks)
     timings["calibrate"] = time.perf_counter() - t
     idx = select_views(len(cams_all), o.views)
-    cams = [cams_all[i] for i in idx]
-    masks = [all_masks[i] for i in idx]
-    images = [images[i] for i in idx]
     t = time.perf_counter()
-    h = carve(cams, masks, o)
+    h, kept = pieces.one_body_views(carve, [cams_all[i] for i in idx], [all_masks[i] for i in idx], o, MIN_POSE_VIEWS)
+    left_out = [cams_all[i].id for j, i in enumerate(idx) if j not in kept]
+    idx = [idx[i] for i in kept]
+    cams, masks, images = [cams_all[i] for i in idx], [all_masks[i] for i in idx], [images[i] for i in idx]
     timings["visual_hull"] = time.perf_counter() - t
     t = time.perf_counter()
     hmesh = hull.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
     timings["hull_mesh"] = time.perf_counter() - t
     pose = pose_stage(h.occupancy, h.grid, cams, masks)
     timings.update(pose.timings)
-    rec = Reconstruction(cams, masks, h, hmesh, pose, timings=timings)
+    rec = Reconstruction(cams, masks, h, hmesh, pose, timings=timings, left_out=left_out)
     if not avatar or isinstance(pose.skeleton, Exception):
         return rec
     t = time.perf_counter()

@@ -130,8 +130,11 @@ def read_cameras(run: Path) -> list:
 
 
 # ---------------------------------------------------------------- hull
-def write_hull_outputs(out: Path, cams, masks, h, timings: dict, backend: str, conservative: bool, mesh=None) -> None:
-    """The visual hull stage's outputs: masks/, cameras.json, hull.npz, hull_mesh.ply, timings.json."""
+def write_hull_outputs(
+    out: Path, cams, masks, h, timings: dict, backend: str, conservative: bool, mesh=None, left_out=()
+) -> None:
+    """The visual hull stage's outputs: masks/, cameras.json, hull.npz, hull_mesh.ply, timings.json
+    (with ``views_left_out``, the ids of views the hull left out, where there are any)."""
     out.mkdir(parents=True, exist_ok=True)
     write_masks(out / MASKS, cams, masks)
     io.write_cameras(out / CAMERAS, cams)
@@ -145,7 +148,7 @@ def write_hull_outputs(out: Path, cams, masks, h, timings: dict, backend: str, c
     )
     v, f = mesh if mesh is not None else hull_mod.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
     io.write_ply(out / HULL_MESH, v, f)
-    io.write_json(out / TIMINGS, {"timings_s": timings})
+    io.write_json(out / TIMINGS, {"timings_s": timings, **({"views_left_out": list(left_out)} if left_out else {})})
 
 
 def read_hull_grid(run: Path):

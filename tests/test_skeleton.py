@@ -128,6 +128,52 @@ def test_a_hull_cut_across_is_one_person(wolf_hull):
         pieces.check_one_body(apart, wolf_hull.grid.voxel_size)
 
 
+def _cut_lengthwise(mask: np.ndarray, width: int = 6) -> np.ndarray:
+    """The silhouette with a vertical strip through its middle column erased, top to bottom (a
+    garment the colour of the plate, missed down the whole body)."""
+    cut = mask.copy()
+    c = int(np.median(np.nonzero(mask)[1]))
+    cut[:, c - width // 2 : c + width // 2] = False
+    return cut
+
+
+def test_a_view_that_cuts_the_body_in_two_is_left_out(wolf_views):
+    """One view's silhouette cut lengthwise carves the hull into two halves side by side: refused
+    as two bodies, unless that view is left out; the hull of the others is the body, nearly as
+    all views carve it, and no other view is left out."""
+    from avatar_steps.pipeline import MIN_POSE_VIEWS, Options, carve
+
+    cams, masks, _ = wolf_views
+    o = Options(resolution=96)
+    whole = carve(cams, masks, o)
+    cut = [_cut_lengthwise(m) if i == 2 else m for i, m in enumerate(masks)]
+    assert not pieces.is_one_body(carve(cams, cut, o).occupancy, whole.grid.voxel_size)
+    h, kept = pieces.one_body_views(carve, cams, cut, o, MIN_POSE_VIEWS)
+    assert kept == [0, 1, 3, 4, 5, 6, 7], kept
+    assert pieces.is_one_body(h.occupancy, h.grid.voxel_size)
+    litres = [x.occupancy.sum() * x.grid.voxel_size**3 for x in (whole, h)]
+    assert 1.0 <= litres[1] / litres[0] <= 1.06, litres
+    # Consistent views keep every view; so do too few to leave one out.
+    assert pieces.one_body_views(carve, cams, masks, o, MIN_POSE_VIEWS)[1] == list(range(8))
+    three = [0, 2, 5]
+    assert pieces.one_body_views(carve, [cams[i] for i in three], [cut[i] for i in three], o, 3)[1] == [0, 1, 2]
+
+
+def test_two_bodies_stay_two_whichever_view_is_left_out(wolf_hull):
+    """Two people apart: leaving out any one view leaves them apart, so every view is kept (and
+    the pose stage refuses the hull as two bodies)."""
+    occ = wolf_hull.occupancy
+    two = hull.Hull(np.concatenate([occ, np.zeros_like(occ[:8]), occ], axis=0), wolf_hull.grid)
+    calls = []
+
+    def carve(cams, masks, options):
+        calls.append(len(cams))
+        return two
+
+    h, kept = pieces.one_body_views(carve, list(range(6)), [None] * 6, None, 3)
+    assert kept == list(range(6)) and h is two and calls == [6] + [5] * 6, calls
+
+
 def test_small_phantoms_are_dropped(wolf_hull):
     occ = wolf_hull.occupancy.copy()
     occ[-4:-1, 5:8, -4:-1] = True  # a 7 cm blob: a hull phantom, not a body

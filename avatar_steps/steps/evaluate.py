@@ -229,7 +229,8 @@ def cmd_evaluate(args) -> None:
         info(f"metrics of a failed run ({metrics['failed_stage']}): {metrics['failed']}")
         return
     occ, origin, vs = io.read_hull(run / rf.HULL)
-    timings = io.read_json(run / rf.TIMINGS).get("timings_s", {}) if (run / rf.TIMINGS).is_file() else {}
+    hull_info = io.read_json(run / rf.TIMINGS) if (run / rf.TIMINGS).is_file() else {}
+    timings, left_out = hull_info.get("timings_s", {}), hull_info.get("views_left_out", [])
     for name, stage in ((rf.SLICES, "slice_moments"), (rf.SKELETON, "fit_skeleton")):
         if (run / name).is_file():
             timings[stage] = io.read_json(run / name).get("elapsed_s")
@@ -248,7 +249,9 @@ def cmd_evaluate(args) -> None:
             timings[stage] = io.read_json(run / name).get("elapsed_s")
     timings["evaluate"] = time.perf_counter() - t
     metrics["timings_s"] = timings
-    metrics["views"] = len(rf.read_cameras(run))
+    metrics["views"] = len(rf.read_cameras(run)) + len(left_out)  # as asked: the run's folder name
+    if left_out:
+        metrics["views_left_out"] = left_out
     metrics["resolution"] = args.resolution if args.resolution else None
     io.write_json(args.out or run / rf.METRICS, metrics)
     info(summary(metrics))

@@ -5,11 +5,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from avatar_steps import io
+from avatar_steps import io, pieces
 from avatar_steps import runfolder as rf
 from avatar_steps.dataset import select_views
 from avatar_steps.errors import require
-from avatar_steps.pipeline import Options, carve
+from avatar_steps.pipeline import MIN_POSE_VIEWS, Options, carve
 from avatar_steps.steps import check_output, info, options_from_args, setting
 
 
@@ -28,11 +28,19 @@ def cmd_hull(args) -> None:
     if (seg / rf.SEGMENT_INFO).is_file():
         prior = io.read_json(seg / rf.SEGMENT_INFO).get("timings_s", {})
     t = time.perf_counter()
-    h = carve(cams, masks, opts)
+    h, kept = pieces.one_body_views(carve, cams, masks, opts, MIN_POSE_VIEWS)
     elapsed = time.perf_counter() - t
+    left_out = [c.id for i, c in enumerate(cams) if i not in kept]
+    cams, masks = [cams[i] for i in kept], [masks[i] for i in kept]
     # The hull starts a run folder: no file of an earlier run's later stages stays beside it.
     gone = rf.clear_later_stages(out) if out.is_dir() else []
-    rf.write_hull_outputs(out, cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend, opts.conservative)
+    rf.write_hull_outputs(
+        out, cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend, opts.conservative, left_out=left_out
+    )
+    if left_out:
+        info(
+            f"left out {', '.join(left_out)}: with it the hull is several bodies side by side (its silhouette cuts the body)"
+        )
     if gone:
         info(f"removed {len(gone)} files of an earlier run from {out}: {', '.join(gone)}")
     info(f"hull {h.grid.shape} from {len(cams)} views: {int(h.occupancy.sum())} voxels in {elapsed:.3f} s")

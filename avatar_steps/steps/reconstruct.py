@@ -27,7 +27,15 @@ def write_reconstruction(out: Path, rec, options: Options) -> None:
     """The run folder of an in-process run: the files the workflow's stages write."""
     timings = rec.timings
     rf.write_hull_outputs(
-        out, rec.cameras, rec.masks, rec.hull, timings, options.backend, options.conservative, rec.hull_mesh
+        out,
+        rec.cameras,
+        rec.masks,
+        rec.hull,
+        timings,
+        options.backend,
+        options.conservative,
+        rec.hull_mesh,
+        rec.left_out,
     )
     io.write_json(
         out / rf.SLICES,
@@ -104,6 +112,10 @@ def cmd_reconstruct(args) -> None:
                     "inputs": inputs,
                 },
             )
+    if rec.left_out:
+        info(
+            f"left out {', '.join(rec.left_out)}: with it the hull is several bodies side by side (its silhouette cuts the body)"
+        )
     info(f"{ds.name}: {len(rec.cameras)} views, {opts.resolution}^3 -> {out}; " + summary(metrics))
 
 
@@ -151,7 +163,13 @@ def write_run(
         metrics.update(avatar_metrics(out, ds))
     timings["evaluate"] = time.perf_counter() - t
     metrics.update(
-        {"timings_s": timings, "views": len(rec.cameras), "resolution": opts.resolution, "method": opts.method}
+        {
+            "timings_s": timings,
+            "views": len(rec.cameras) + len(rec.left_out),
+            "resolution": opts.resolution,
+            "method": opts.method,
+            **({"views_left_out": rec.left_out} if rec.left_out else {}),
+        }
     )
     metrics["warnings"] = list(warnings)
     io.write_json(out / rf.METRICS, metrics)
