@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from avatar_steps import body as body_mod
-from avatar_steps import facing, fit, mapping
+from avatar_steps import facing, fit, mapping, workers
 from avatar_steps.posestarts import Hypothesis, aligned_start, arm_alternatives, hypotheses, state, twin
 from avatar_steps.skeleton import LIMBS, Skeleton
 
@@ -111,20 +111,27 @@ def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
     return res if np.all(np.isfinite(res.vertices)) and np.isfinite(res.cost[-1]) else None
 
 
-def refine_arms(lead: Hypothesis, short, tried: list) -> Hypothesis:
+_SHORT_VIEWS: tuple = ()  # (cameras, masks, fields) of the short fits, set before the workers fork
+
+
+def _short_fit(start: dict):
+    """The short fit of one start on :data:`_SHORT_VIEWS` (a worker's task): fit.FitResult or None."""
+    cams, masks, fields = _SHORT_VIEWS
+    return _fit(Hypothesis("", start), cams, masks, fields, SEARCH_ITERATIONS)
+
+
+def refine_arms(lead: Hypothesis, shorts, tried: list) -> Hypothesis:
     """``lead`` with its arms put elsewhere where that lowers the short fit's robust cost: each
-    of :func:`avatar_steps.posestarts.arm_alternatives` is fitted by ``short`` (a callable that
-    fits a hypothesis and says whether it gave a finite body) and the best kept, then the other
+    of :func:`avatar_steps.posestarts.arm_alternatives` is fitted by ``shorts`` (a callable that
+    fits hypotheses and says for each whether it gave a finite body) and the best kept, then the other
     arm's alternatives are tried from it. One arm at a time: the first round turned both arms
     alike, and a short fit moves one arm's local minimum, not two. Every start tried is appended
     to ``tried``."""
     best, done = lead, ""
     while len(done) < 2:
-        group = [best]
-        for h in arm_alternatives(best, done):
-            tried.append(h)
-            if short(h):
-                group.append(h)
+        alternatives = arm_alternatives(best, done)
+        tried += alternatives
+        group = [best] + [h for h, ok in zip(alternatives, shorts(alternatives)) if ok]
         pick = min(group, key=lambda g: g.cost)
         if pick is best:
             break
@@ -146,24 +153,41 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     :func:`twin` are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
     its feet outside the silhouettes (:func:`avatar_steps.facing.feet_outside`), wins. Raises ValueError when no hypothesis
     gives a finite body (cameras that do not look at the hull).
-    """
-    from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
 
+    The short fits of a round run in :func:`avatar_steps.workers.worker_count` processes, every
+    fit in one BLAS thread: the same result for any number of workers.
+    """
+    from threadpoolctl import threadpool_limits
+
+    global _SHORT_VIEWS
     t = time.perf_counter()
     small_cams, small_masks = scaled_views(cameras, masks)
-    small_fields = mapping.silhouette_fields(small_masks)
+    _SHORT_VIEWS = (small_cams, small_masks, mapping.silhouette_fields(small_masks))
+    try:
+        with threadpool_limits(1), workers.Fits(workers.worker_count()) as pool:
+
+            def shorts(hs: list) -> list:
+                """The short fits of ``hs`` on the small views; whether each gave a finite body."""
+                results = pool.map(_short_fit, [h.start for h in hs])
+                for h, res in zip(hs, results):
+                    if res is not None:
+                        h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
+                return [res is not None for res in results]
+
+            ps = _search(cameras, masks, occupancy, origin, voxel_size, start, shorts)
+    finally:
+        _SHORT_VIEWS = ()
+    ps.elapsed_s = time.perf_counter() - t
+    return ps
+
+
+def _search(cameras, masks, occupancy, origin, voxel_size, start, shorts) -> PoseSearch:
+    """:func:`search_pose`'s rounds, with ``shorts`` the short fits (:func:`search_pose`)."""
+    from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
+
     frame = facing.hull_frame(occupancy, origin, voxel_size)
     tried = hypotheses(occupancy, origin, voxel_size, start, frame)
-
-    def short(h: Hypothesis) -> bool:
-        """The short fit on the small views; whether it gave a finite body."""
-        res = _fit(h, small_cams, small_masks, small_fields, SEARCH_ITERATIONS)
-        if res is not None:
-            h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
-        return res is not None
-
-    for h in tried:
-        short(h)
+    shorts(tried)
     ranked = sorted((h for h in tried if h.result is not None), key=lambda h: h.cost)
     if not ranked:
         raise ValueError("no posed body model gives a finite projection in every view")
@@ -187,11 +211,11 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         tw = twin(h, frame[0], limbs)
         if tw.name not in {t.name for t in tried}:
             tried.append(tw)
-            if short(tw):
+            if shorts([tw])[0]:
                 final(tw)
 
     for lead in finalists(ranked, facings):
-        h = refine_arms(lead, short, tried)
+        h = refine_arms(lead, shorts, tried)
         final(h)
         turned(h)
     # A finalist no person could stand as (facing.implausible) gets the starts that would mend
@@ -234,7 +258,6 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
         ],
         iou,
         inside,
-        time.perf_counter() - t,
     )
 
 

@@ -73,6 +73,41 @@ def test_the_search_tells_left_from_right(wolf_views, wolf):
     assert others and min(others) > 1.3 * best[facing], ps.hypotheses
 
 
+def test_the_search_is_the_same_with_any_number_of_workers(wolf_views, monkeypatch):
+    """The short fits shared among two forked workers give the very numbers of one process."""
+    import os
+
+    from avatar_steps import workers
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one core: no second worker")
+    cams, masks, _ = wolf_views
+    cams, masks = cams[::2], masks[::2]  # 4 views: the search's rounds alike, in less time
+    h = hull.visual_hull(cams, masks, 64)
+    occ, _ = pieces.main_body(h.occupancy, h.grid.voxel_size)
+    found = {}
+    for n in (1, 2):
+        monkeypatch.setenv("AVATAR_STEPS_WORKERS", str(n))
+        assert workers.worker_count() == n
+        found[n] = posesearch.search_pose(cams, masks, occ, h.grid.origin, h.grid.voxel_size)
+    one, two = found[1], found[2]
+    assert len(one.hypotheses) >= 30 and one.winner == two.winner
+    assert [x["cost"] for x in one.hypotheses] == [x["cost"] for x in two.hypotheses]
+    assert all(np.array_equal(one.joints[k], two.joints[k]) for k in one.joints)
+    assert np.array_equal(one.fit.vertices, two.fit.vertices)
+
+
+def test_the_workers_follow_the_environment(monkeypatch):
+    from avatar_steps import workers
+
+    monkeypatch.delenv("AVATAR_STEPS_WORKERS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # a workflow job of one thread: no more processes
+    assert workers.worker_count() == 1
+    monkeypatch.setenv("AVATAR_STEPS_WORKERS", "two")
+    with pytest.raises(ValueError, match="AVATAR_STEPS_WORKERS: a whole number"):
+        workers.worker_count()
+
+
 def test_swapped_limbs_are_named():
     truth = {
         "l_shoulder": [0.2, 1.4, 0],
