@@ -138,14 +138,8 @@ def write_hull_outputs(
     out.mkdir(parents=True, exist_ok=True)
     write_masks(out / MASKS, cams, masks)
     io.write_cameras(out / CAMERAS, cams)
-    io.write_hull(
-        out / HULL,
-        h.occupancy,
-        h.grid.origin,
-        h.grid.voxel_size,
-        backend=np.array(backend),
-        conservative=np.array(bool(conservative)),
-    )
+    extra = {"backend": np.array(backend), "conservative": np.array(bool(conservative))}
+    io.write_hull(out / HULL, h.occupancy, h.grid.origin, h.grid.voxel_size, **extra)
     v, f = mesh if mesh is not None else hull_mod.hull_mesh(h.occupancy, h.grid.origin, h.grid.voxel_size)
     io.write_ply(out / HULL_MESH, v, f)
     io.write_json(out / TIMINGS, {"timings_s": timings, **({"views_left_out": list(left_out)} if left_out else {})})
