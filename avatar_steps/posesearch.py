@@ -111,32 +111,46 @@ def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
     return res if np.all(np.isfinite(res.vertices)) and np.isfinite(res.cost[-1]) else None
 
 
-_SHORT_VIEWS: tuple = ()  # (cameras, masks, fields) of the short fits, set before the workers fork
+# The views of the short fits and of the final ones, each (cameras, masks, fields): set before
+# the workers fork, which read them from there.
+_VIEWS: dict = {}
 
 
 def _short_fit(start: dict):
-    """The short fit of one start on :data:`_SHORT_VIEWS` (a worker's task): fit.FitResult or None."""
-    cams, masks, fields = _SHORT_VIEWS
-    return _fit(Hypothesis("", start), cams, masks, fields, SEARCH_ITERATIONS)
+    """The short fit of one start on the small views (a worker's task): fit.FitResult or None."""
+    return _fit(Hypothesis("", start), *_VIEWS["short"], SEARCH_ITERATIONS)
 
 
-def refine_arms(lead: Hypothesis, shorts, tried: list) -> Hypothesis:
-    """``lead`` with its arms put elsewhere where that lowers the short fit's robust cost: each
-    of :func:`avatar_steps.posestarts.arm_alternatives` is fitted by ``shorts`` (a callable that
-    fits hypotheses and says for each whether it gave a finite body) and the best kept, then the other
-    arm's alternatives are tried from it. One arm at a time: the first round turned both arms
-    alike, and a short fit moves one arm's local minimum, not two. Every start tried is appended
-    to ``tried``."""
-    best, done = lead, ""
-    while len(done) < 2:
-        alternatives = arm_alternatives(best, done)
-        tried += alternatives
-        group = [best] + [h for h, ok in zip(alternatives, shorts(alternatives)) if ok]
-        pick = min(group, key=lambda g: g.cost)
-        if pick is best:
-            break
-        best, done = pick, done + pick.arms
-    return best
+def _final_fit(start: dict):
+    """A finalist's fit at full size from where its short fit ended (a worker's task)."""
+    return _fit(Hypothesis("", start), *_VIEWS["final"], FINAL_ITERATIONS)
+
+
+def refine_arms(leads: list, shorts) -> tuple[list, list]:
+    """Each of ``leads`` with its arms put elsewhere where that lowers the short fit's robust
+    cost: each of :func:`avatar_steps.posestarts.arm_alternatives` is fitted by ``shorts`` (a
+    callable that fits hypotheses and says for each whether it gave a finite body) and the best
+    kept, then the other arm's alternatives are tried from it. One arm at a time: the first round
+    turned both arms alike, and a short fit moves one arm's local minimum, not two. The leads are
+    refined side by side, each on its own (one call of ``shorts`` a round, for the workers).
+    Returns the refined leads and, for each, every start it tried."""
+    best, done = list(leads), [""] * len(leads)
+    tried = [[] for _ in leads]
+    going = list(range(len(leads)))
+    while going:
+        alts = {i: arm_alternatives(best[i], done[i]) for i in going}
+        ok = iter(shorts([h for i in going for h in alts[i]]))
+        for i in list(going):
+            tried[i] += alts[i]
+            group = [best[i]] + [h for h in alts[i] if next(ok)]
+            pick = min(group, key=lambda g: g.cost)
+            if pick is best[i]:
+                going.remove(i)
+                continue
+            best[i], done[i] = pick, done[i] + pick.arms
+            if len(done[i]) >= 2:
+                going.remove(i)
+    return best, tried
 
 
 def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dict | None = None) -> PoseSearch:
@@ -159,10 +173,10 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     """
     from threadpoolctl import threadpool_limits
 
-    global _SHORT_VIEWS
     t = time.perf_counter()
     small_cams, small_masks = scaled_views(cameras, masks)
-    _SHORT_VIEWS = (small_cams, small_masks, mapping.silhouette_fields(small_masks))
+    _VIEWS["short"] = (small_cams, small_masks, mapping.silhouette_fields(small_masks))
+    _VIEWS["final"] = (cameras, masks, mapping.silhouette_fields(masks))
     try:
         with threadpool_limits(1), workers.Fits(workers.worker_count()) as pool:
 
@@ -174,17 +188,22 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
                         h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
                 return [res is not None for res in results]
 
-            ps = _search(cameras, masks, occupancy, origin, voxel_size, start, shorts)
+            def fulls(hs: list) -> list:
+                """The full-size fits of ``hs`` from where their short fits ended (None: not finite)."""
+                return pool.map(_final_fit, [state(h.result) for h in hs])
+
+            ps = _search(occupancy, origin, voxel_size, start, shorts, fulls)
     finally:
-        _SHORT_VIEWS = ()
+        _VIEWS.clear()
     ps.elapsed_s = time.perf_counter() - t
     return ps
 
 
-def _search(cameras, masks, occupancy, origin, voxel_size, start, shorts) -> PoseSearch:
-    """:func:`search_pose`'s rounds, with ``shorts`` the short fits (:func:`search_pose`)."""
+def _search(occupancy, origin, voxel_size, start, shorts, fulls) -> PoseSearch:
+    """:func:`search_pose`'s rounds, with ``shorts`` and ``fulls`` its short and full-size fits."""
     from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
 
+    cameras, masks, fields = _VIEWS["final"]
     frame = facing.hull_frame(occupancy, origin, voxel_size)
     tried = hypotheses(occupancy, origin, voxel_size, start, frame)
     shorts(tried)
@@ -196,38 +215,52 @@ def _search(cameras, masks, occupancy, origin, voxel_size, start, shorts) -> Pos
     # leader would hand it the win: a short fit can rank a body facing backwards first; and
     # the second's twin too (fresh members at 4 views were won by a second finalist facing
     # backwards whose twin was never fitted).
-    fields = mapping.silhouette_fields(masks)
-    finals = []
     facings = [h.yaw for h in tried if h.yaw is not None]
 
-    def final(h):
-        f = _fit(Hypothesis(h.name, state(h.result)), cameras, masks, fields, FINAL_ITERATIONS)
-        if f is not None:
-            h.final_cost, h.feet_outside = float(f.cost[-1]), facing.feet_outside(f.vertices, cameras, fields)
-            h.implausible = facing.implausible(f.joints, f.vertices)
-            finals.append((h.final_cost * (1.0 + h.feet_outside), h, f))
+    def final(hs) -> list:
+        """The full-size fits of ``hs``: for each, (its cost raised by its feet outside, it, the
+        fit), or None where the fit is not finite."""
+        out = []
+        for h, f in zip(hs, fulls(hs)):
+            if f is not None:
+                h.final_cost, h.feet_outside = float(f.cost[-1]), facing.feet_outside(f.vertices, cameras, fields)
+                h.implausible = facing.implausible(f.joints, f.vertices)
+            out.append(None if f is None else (h.final_cost * (1.0 + h.feet_outside), h, f))
+        return out
 
-    def turned(h, limbs=("arms", "legs")):
-        tw = twin(h, frame[0], limbs)
-        if tw.name not in {t.name for t in tried}:
-            tried.append(tw)
-            if shorts([tw])[0]:
-                final(tw)
+    def turned(pairs, before=lambda i: None) -> list:
+        """For each (hypothesis, limbs), its twin (:func:`twin`) where no start of that name was
+        tried, short-fitted then fitted at full size: its :func:`final` entry, or None. The names
+        are checked in order, ``before(i)`` called first (what the i-th adds to ``tried``)."""
+        tws = []
+        for i, (h, limbs) in enumerate(pairs):
+            before(i)
+            tw = twin(h, frame[0], limbs)
+            new = tw.name not in {t.name for t in tried}
+            tried.extend([tw] if new else [])
+            tws.append(tw if new else None)
+        ok = iter(shorts([tw for tw in tws if tw is not None]))
+        fitted = [tw if tw is not None and next(ok) else None for tw in tws]
+        done = iter(final([tw for tw in fitted if tw is not None]))
+        return [next(done) if tw is not None else None for tw in fitted]
 
-    for lead in finalists(ranked, facings):
-        h = refine_arms(lead, shorts, tried)
-        final(h)
-        turned(h)
+    # Each finalist refined, fitted at full size, then its twin; the finalists side by side, in
+    # the order of one after the other (tried, finals), so that any number of workers agrees.
+    leads, alternatives = refine_arms(finalists(ranked, facings), shorts)
+    lead_fits = final(leads)
+    twin_fits = turned([(h, ("arms", "legs")) for h in leads], lambda i: tried.extend(alternatives[i]))
+    finals = [c for pair in zip(lead_fits, twin_fits) for c in pair if c is not None]
     # A finalist no person could stand as (facing.implausible) gets the starts that would mend
     # it: its arms' or its legs' sides exchanged where its torso turned half a turn between them,
     # its twin where a knee or a foot points backwards; the winner is a plausible body wherever
     # one was fitted (silhouettes alone cannot tell a body from its twin at few views).
-    for _, h, _ in list(finals):
+    mend = []
+    for _, h, _ in finals:
         if any(x.startswith("torso") for x in h.implausible):
-            turned(h, ("arms",))
-            turned(h, ("legs",))
+            mend += [(h, ("arms",)), (h, ("legs",))]
         elif h.implausible:
-            turned(h)
+            mend.append((h, ("arms", "legs")))
+    finals += [c for c in turned(mend) if c is not None]
     if not finals:
         raise ValueError("no posed body model gives a finite projection in every view")
     plausible = [c for c in finals if not c[1].implausible]
