@@ -93,19 +93,27 @@ def one_body_views(carve, cams, masks, options, min_views: int):
     refuses as several bodies. Where the hull of all views is refused so, each view is left out
     in turn: of the views whose leaving out makes the others' hull one person, the one that adds
     the least volume is left out (the others carve nearly what all did). Separate bodies stay
-    apart whichever single view is left out; one is never left out below ``min_views``.
+    apart whichever single view is left out; one is never left out below ``min_views``, nor
+    where the others would leave a side of the subject unseen (a gap between their azimuths over
+    :data:`avatar_steps.criteria.MAX_AZIMUTH_GAP_DEG`, the check's ``views_one_sided``: 3 of 4
+    views at right angles cannot tell the body's front from its back).
 
     ``carve(cams, masks, options)`` gives the :class:`avatar_steps.hull.Hull` of views
     (:func:`avatar_steps.pipeline.carve`). Returns (the hull, the indices of the views kept).
     """
+    from avatar_steps.criteria import MAX_AZIMUTH_GAP_DEG, view_spread
+
     n = len(cams)
     every = list(range(n))
     h = carve(cams, masks, options)
     if n <= min_views or is_one_body(h.occupancy, h.grid.voxel_size):
         return h, every
+    centre = h.grid.origin + (np.argwhere(h.occupancy).mean(axis=0) + 0.5) * h.grid.voxel_size
     found = []
     for k in every:
         keep = [i for i in every if i != k]
+        if view_spread([cams[i] for i in keep], centre)["max_gap_deg"] > MAX_AZIMUTH_GAP_DEG:
+            continue
         h_k = carve([cams[i] for i in keep], [masks[i] for i in keep], options)
         if is_one_body(h_k.occupancy, h_k.grid.voxel_size):  # its box, so its voxel size, may differ
             found.append((float(h_k.occupancy.sum() * h_k.grid.voxel_size**3), k, h_k, keep))

@@ -153,15 +153,18 @@ def test_a_view_that_cuts_the_body_in_two_is_left_out(wolf_views):
     assert pieces.is_one_body(h.occupancy, h.grid.voxel_size)
     litres = [x.occupancy.sum() * x.grid.voxel_size**3 for x in (whole, h)]
     assert 1.0 <= litres[1] / litres[0] <= 1.06, litres
-    # Consistent views keep every view; so do too few to leave one out.
+    # Consistent views keep every view; so do too few to leave one out, and 4 views at right
+    # angles, of which 3 would leave a side unseen (front and back then look alike).
     assert pieces.one_body_views(carve, cams, masks, o, MIN_POSE_VIEWS)[1] == list(range(8))
-    three = [0, 2, 5]
-    assert pieces.one_body_views(carve, [cams[i] for i in three], [cut[i] for i in three], o, 3)[1] == [0, 1, 2]
+    for few in ([0, 2, 5], [0, 2, 4, 6]):
+        got = pieces.one_body_views(carve, [cams[i] for i in few], [cut[i] for i in few], o, MIN_POSE_VIEWS)
+        assert got[1] == list(range(len(few))), (few, got[1])
 
 
-def test_two_bodies_stay_two_whichever_view_is_left_out(wolf_hull):
+def test_two_bodies_stay_two_whichever_view_is_left_out(wolf_hull, wolf_views):
     """Two people apart: leaving out any one view leaves them apart, so every view is kept (and
     the pose stage refuses the hull as two bodies)."""
+    cams = wolf_views[0]
     occ = wolf_hull.occupancy
     two = hull.Hull(np.concatenate([occ, np.zeros_like(occ[:8]), occ], axis=0), wolf_hull.grid)
     calls = []
@@ -170,8 +173,8 @@ def test_two_bodies_stay_two_whichever_view_is_left_out(wolf_hull):
         calls.append(len(cams))
         return two
 
-    h, kept = pieces.one_body_views(carve, list(range(6)), [None] * 6, None, 3)
-    assert kept == list(range(6)) and h is two and calls == [6] + [5] * 6, calls
+    h, kept = pieces.one_body_views(carve, cams, [None] * 8, None, 3)
+    assert kept == list(range(8)) and h is two and calls == [8] + [7] * 8, calls
 
 
 def test_small_phantoms_are_dropped(wolf_hull):
