@@ -161,6 +161,25 @@ def test_a_view_that_cuts_the_body_in_two_is_left_out(wolf_views):
         assert got[1] == list(range(len(few))), (few, got[1])
 
 
+def test_the_hull_command_writes_the_views_it_kept(wolf_views, tmp_path):
+    """The hull stage leaves the cutting view out of the run folder (masks, cameras) and says so:
+    on stderr and in timings.json, which the later stages and the metrics read."""
+    from avatar_steps import io
+    from avatar_steps import runfolder as rf
+
+    cams, masks, _ = wolf_views
+    seg, run = tmp_path / "seg", tmp_path / "run"
+    rf.write_masks(seg / rf.MASKS, cams, [_cut_lengthwise(m) if i == 2 else m for i, m in enumerate(masks)])
+    io.write_cameras(seg / rf.CAMERAS, cams)
+    rc, _, err = run_cli("hull", seg, run, "--resolution", "96")
+    assert rc == 0, err
+    assert f"left out {cams[2].id}" in err, err
+    kept = [c.id for c in rf.read_cameras(run)]
+    assert kept == [c.id for i, c in enumerate(cams) if i != 2]
+    assert sorted(p.stem for p in (run / rf.MASKS).glob("*.png")) == sorted(kept)
+    assert io.read_json(run / rf.TIMINGS)["views_left_out"] == [cams[2].id]
+
+
 def test_two_bodies_stay_two_whichever_view_is_left_out(wolf_hull, wolf_views):
     """Two people apart: leaving out any one view leaves them apart, so every view is kept (and
     the pose stage refuses the hull as two bodies)."""
