@@ -37,13 +37,18 @@ def cmd_hull(args) -> None:
     rf.write_hull_outputs(
         out, cams, masks, h, {**prior, "visual_hull": elapsed}, opts.backend, opts.conservative, left_out=left_out
     )
-    if left_out:
-        info(
-            f"left out {', '.join(left_out)}: with it the hull is several bodies side by side (its silhouette cuts the body)"
-        )
+    report_left_out(left_out)
     if gone:
         info(f"removed {len(gone)} files of an earlier run from {out}: {', '.join(gone)}")
     info(f"hull {h.grid.shape} from {len(cams)} views: {int(h.occupancy.sum())} voxels in {elapsed:.3f} s")
+
+
+def report_left_out(ids) -> None:
+    """The stderr line for views the hull left out (``pieces.one_body_views``), where there are any."""
+    if ids:
+        info(
+            f"left out {', '.join(ids)}: with it the hull is several bodies side by side (its silhouette cuts the body)"
+        )
 
 
 def add_hull_args(p) -> None:

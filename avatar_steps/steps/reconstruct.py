@@ -18,7 +18,7 @@ from avatar_steps.skirt import layer_parts
 from avatar_steps.steps import THRESHOLD, check_output, info, options_from_args
 from avatar_steps.steps.color import TEXTURE_SIZE
 from avatar_steps.steps.evaluate import avatar_metrics, hull_metrics, hull_surface_metrics, pose_metrics, summary
-from avatar_steps.steps.hull import add_hull_args
+from avatar_steps.steps.hull import add_hull_args, report_left_out
 from avatar_steps.steps.reference import add_reference_args
 from avatar_steps.steps.reshape import add_fit_args, add_paper_args
 
@@ -112,10 +112,7 @@ def cmd_reconstruct(args) -> None:
                     "inputs": inputs,
                 },
             )
-    if rec.left_out:
-        info(
-            f"left out {', '.join(rec.left_out)}: with it the hull is several bodies side by side (its silhouette cuts the body)"
-        )
+    report_left_out(rec.left_out)
     info(f"{ds.name}: {len(rec.cameras)} views, {opts.resolution}^3 -> {out}; " + summary(metrics))
 
 
