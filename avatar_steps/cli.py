@@ -15,15 +15,13 @@ import errno
 import importlib.util
 import re
 import shutil
-import signal
 import sys
-import threading
 import time
 import traceback
 import warnings
 from pathlib import Path
 
-from avatar_steps import io
+from avatar_steps import interrupts, io
 from avatar_steps import runfolder as rf
 from avatar_steps.errors import InputError
 from avatar_steps.steps import (
@@ -185,41 +183,41 @@ def os_error_line(e: OSError, output=None) -> str:
     return f"{where}: (file): a file that can be read and written ({found})"
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM (a scheduler cancelling the job): cleaned up as Ctrl-C is."""
-
-
-def _terminate(signum, frame):
-    raise Terminated()
+def _stopped(kind) -> int:
+    terminated = issubclass(kind, interrupts.Terminated)
+    print("terminated" if terminated else "interrupted", file=sys.stderr)
+    return 143 if terminated else 130
 
 
 def main(argv=None) -> int:
     # Library warnings (a glTF reader's, a deprecation) would break the one-line error contract.
     warnings.filterwarnings("ignore")
     args = build_parser().parse_args(argv)
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
-    try:
-        args.func(args)
-    except KeyboardInterrupt as e:  # Ctrl-C: temporary files and folders are gone (their finally)
-        print("terminated" if isinstance(e, Terminated) else "interrupted", file=sys.stderr)
-        return 143 if isinstance(e, Terminated) else 130
-    except Exception as e:
-        if args.debug:
-            traceback.print_exc()
-        if isinstance(e, InputError):
-            line, rc = str(e), 2
-        elif isinstance(e, OSError):
-            output = next((getattr(args, k) for k in ("out", "run", "silhouettes") if getattr(args, k, None)), None)
-            line, rc = os_error_line(e, output), 2
-        elif isinstance(e, MemoryError):
-            line, rc = "(memory): (run): more free memory (try a lower --resolution or fewer --views)", 2
-        else:
-            what = " ".join(str(e).split())
-            line, rc = f"internal error (a bug): {type(e).__name__}: {what}; rerun with --debug for the traceback", 70
-        print(f"error: {line}", file=sys.stderr)
-        return rc
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+    with interrupts.handled():
+        try:
+            args.func(args)
+        except KeyboardInterrupt as e:  # Ctrl-C: temporary files and folders are gone (their finally)
+            return _stopped(type(e))
+        except Exception as e:
+            if interrupts.pending():  # a library swallowed the interrupt, then failed for want of what it stopped
+                return _stopped(interrupts.pending())
+            if args.debug:
+                traceback.print_exc()
+            if isinstance(e, InputError):
+                line, rc = str(e), 2
+            elif isinstance(e, OSError):
+                output = next((getattr(args, k) for k in ("out", "run", "silhouettes") if getattr(args, k, None)), None)
+                line, rc = os_error_line(e, output), 2
+            elif isinstance(e, MemoryError):
+                line, rc = "(memory): (run): more free memory (try a lower --resolution or fewer --views)", 2
+            else:
+                what = " ".join(str(e).split())
+                line, rc = (
+                    f"internal error (a bug): {type(e).__name__}: {what}; rerun with --debug for the traceback",
+                    70,
+                )
+            print(f"error: {line}", file=sys.stderr)
+            return rc
+        if interrupts.pending():  # swallowed where nothing was written after it (check() raises at a write)
+            return _stopped(interrupts.pending())
     return 0

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from avatar_steps import ply, untrusted
+from avatar_steps import interrupts, ply, untrusted
 from avatar_steps.cameras import Camera
 from avatar_steps.errors import InputError, require
 
@@ -63,6 +63,7 @@ def atomic_path(path):
         yield tmp
         if not tmp.is_dir() and (not tmp.is_file() or tmp.stat().st_size == 0):
             raise _write_failed(path, "a file", "(nothing was written)")
+        interrupts.check()  # a Ctrl-C that a library swallowed: write nothing
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         os.replace(tmp, path)

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from avatar_steps import hull as hull_mod
-from avatar_steps import io
+from avatar_steps import interrupts, io
 from avatar_steps.errors import InputError, require
 from avatar_steps.reference import PART_COLORS
 from avatar_steps.skirt import layer_parts
@@ -293,6 +293,7 @@ def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
 # ---------------------------------------------------------------- a whole run folder at once
 def clear_later_stages(run: Path) -> list:
     """Remove the files of the stages after the hull from ``run`` (an earlier run's); their names."""
+    interrupts.check()  # a Ctrl-C that a library swallowed: remove nothing
     gone = []
     for name in LATER_STAGES:
         p = Path(run) / name
@@ -368,6 +369,7 @@ def staged_run(out):
     tmp.mkdir(parents=True)
     try:
         yield tmp
+        interrupts.check()  # a Ctrl-C that a library swallowed: the old run stays
         _swap(tmp, out)
     finally:
         if tmp.exists():

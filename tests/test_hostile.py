@@ -275,6 +275,41 @@ def test_ctrl_c_during_reconstruct(ds, good_run, tmp_path):
     no_leftovers(tmp_path)
 
 
+@pytest.mark.parametrize(
+    "sig, status, line", [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
+)
+def test_a_swallowed_stop_signal_still_stops_the_run(
+    good_run, raced_run, tmp_path, monkeypatch, capsys, sig, status, line
+):
+    """trimesh imports its optional parts inside ``except BaseException``: a Ctrl-C landing there
+    is lost. The run must still end interrupted, its folder as it was, nothing written."""
+    import os
+
+    from avatar_steps import cli
+    from avatar_steps.steps import hull
+
+    seg, run = tmp_path / "seg", tmp_path / "run"
+    shutil.copytree(good_run, seg)
+    shutil.copytree(raced_run[0], run)
+    before = digest(run)
+    real = hull.carve
+
+    def swallowing_carve(*a, **k):
+        try:  # as trimesh's optional imports do
+            os.kill(os.getpid(), sig)
+            time.sleep(1)  # the handler runs here, and its exception is dropped below
+        except BaseException:
+            pass
+        return real(*a, **k)
+
+    monkeypatch.setattr(hull, "carve", swallowing_carve)
+    assert cli.main(["hull", str(seg), str(run), "--resolution", "48"]) == status
+    assert capsys.readouterr().err.strip() == line
+    assert digest(run) == before
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handlers are put back
+    no_leftovers(tmp_path)
+
+
 # ---------------------------------------------------------------- numbers
 NUMBERS = [
     (["reconstruct", "{ds}", "{out}", "--views", "0"], ["--views", "at least 1", "got 0"]),
