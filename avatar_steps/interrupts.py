@@ -58,5 +58,6 @@ def handled():
     try:
         yield
     finally:
+        _pending.clear()  # a writer after this (a caller's, a test's) is not stopped by it
         for s, handler in previous.items():
             signal.signal(s, handler)

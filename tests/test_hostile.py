@@ -307,6 +307,9 @@ def test_a_swallowed_stop_signal_still_stops_the_run(
     assert capsys.readouterr().err.strip() == line
     assert digest(run) == before
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handlers are put back
+    from avatar_steps import io
+
+    io.write_json(tmp_path / "after.json", {"written": True})  # and a write after main() is not stopped
     no_leftovers(tmp_path)
 
 
