@@ -21,7 +21,7 @@ import traceback
 import warnings
 from pathlib import Path
 
-from avatar_steps import interrupts, io
+from avatar_steps import __version__, interrupts, io
 from avatar_steps import runfolder as rf
 from avatar_steps.errors import InputError
 from avatar_steps.steps import (
@@ -143,6 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand (each step module adds its own)."""
     ap = Parser(prog="python -m avatar_steps", description=__doc__.splitlines()[0])
     ap.add_argument("--debug", action="store_true", help="print the traceback of a failure (for a bug report)")
+    ap.add_argument("--version", action="version", version=f"avatar_steps {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     for module in STEP_MODULES:
         module.add_parser(sub)

@@ -346,6 +346,13 @@ def test_help_is_argparse_own():
     assert rc == 0 and "usage:" in out and "--margin" in out and not err
 
 
+def test_version_names_the_package_and_its_version():
+    from avatar_steps import __version__
+
+    rc, out, err = run_cli("--version")
+    assert rc == 0 and out.strip() == f"avatar_steps {__version__}" and not err, (rc, out, err)
+
+
 # ---------------------------------------------------------------- files, bugs and memory
 @pytest.mark.parametrize("content", ["[1, 2]", '{"timings_s": 5}'], ids=["a list", "timings a number"])
 def test_aggregate_of_a_metrics_file_that_is_not_an_object(content, tmp_path):
