@@ -14,7 +14,7 @@ reproduce: setup
 	$(VENV)/bin/snakemake --cores 1 --configfile $(CONFIG) --report results/report.html
 
 test: setup lint
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q --durations=15 tests
 
 lint: setup
 	$(VENV)/bin/ruff check .
