@@ -67,8 +67,7 @@ class Options:
     merge, smooth, refine : the paper's mapping (``mapping.reshape_paper``) and the iterations of
         the silhouette refinement after it (0: none).
     shape, faces : the reference's phenotype (six values in 0..1) and its decimation (triangles).
-    iterations, freeform : Levenberg-Marquardt and free-form iterations of the fit method. The
-        fit stops by itself at a gain under 1 % (``fit.LEVELS``); ``iterations`` only bounds it.
+    iterations, freeform : Levenberg-Marquardt (a bound: it stops at a gain under 1 %) and free-form iterations of the fit.
     """
 
     resolution: int = 128
@@ -83,9 +82,7 @@ class Options:
     smooth: int = 10
     shape: tuple | None = None
     faces: int | None = None
-    # A bound the fits of every spec stop before (by the 1 % rule): at 12 it cut wolf at 64^3,
-    # legs_apart, lean and sit_on_air short of where their costs stopped falling.
-    iterations: int = 20
+    iterations: int = 20  # every spec's fit stops before it (12 cut wolf at 64^3 and lean short)
     freeform: int = 3
 
     def validate(self) -> Options:
