@@ -97,6 +97,59 @@ def test_the_search_is_the_same_with_any_number_of_workers(wolf_views, monkeypat
     assert np.array_equal(one.fit.vertices, two.fit.vertices)
 
 
+_SEARCH_THEN_STOP = """
+import sys
+from pathlib import Path
+
+import yaml
+
+from avatar_steps import hull, interrupts, pieces, posesearch, synthetic
+
+p = Path(sys.argv[1])
+ds = synthetic.render_spec(synthetic.parse_spec(yaml.safe_load(p.read_text()), p))
+cams, masks = ds.cameras[::2], ds.masks[::2]
+h = hull.visual_hull(cams, masks, 64)
+occ, _ = pieces.main_body(h.occupancy, h.grid.voxel_size)
+with interrupts.handled():
+    print("searching", flush=True)
+    try:
+        posesearch.search_pose(cams, masks, occ, h.grid.origin, h.grid.voxel_size)
+    except KeyboardInterrupt as e:
+        print(type(e).__name__, flush=True)
+        sys.exit(130)
+print("finished", flush=True)
+"""
+
+
+@pytest.mark.parametrize("sig, group", [("SIGINT", True), ("SIGTERM", False)], ids=["ctrl-c", "sigterm"])
+def test_a_stopped_search_ends_with_its_workers(sig, group):
+    """Ctrl-C (to the whole process group, as a terminal sends it) or SIGTERM (to the parent
+    alone) in the middle of a search with two workers: the search stops within seconds, and
+    no worker process is left behind."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("one core: no second worker")
+    env = {**os.environ, "AVATAR_STEPS_WORKERS": "2", "PYTHONPATH": str(REPO)}
+    cmd = [sys.executable, "-c", _SEARCH_THEN_STOP, str(REPO / "datasets_synthetic" / "wolf.yaml")]
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True, start_new_session=True)
+    assert p.stdout.readline().strip() == "searching"
+    time.sleep(1.0)  # the first round's short fits are running in the workers
+    workers = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
+    assert len(workers) >= 2, workers
+    t = time.time()
+    (os.killpg if group else os.kill)(p.pid, getattr(signal, sig))
+    out, _ = p.communicate(timeout=30)
+    assert p.returncode == 130 and out.strip() == ("KeyboardInterrupt" if group else "Terminated"), (p.returncode, out)
+    assert time.time() - t < 5, time.time() - t
+    time.sleep(0.5)
+    assert not [w for w in workers if os.path.exists(f"/proc/{w}")], "a worker outlived the search"
+
+
 def test_the_workers_follow_the_environment(monkeypatch):
     from avatar_steps import workers
 
