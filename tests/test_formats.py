@@ -15,7 +15,11 @@ from avatar_steps.dataset import Dataset
 from avatar_steps.errors import InputError
 from avatar_steps.pipeline import Options, run_pipeline
 
-OPTIONS = Options(resolution=64)
+# The fit at its old bound of 12 iterations: wolf at 64^3 runs on to 14 by the 1 % rule, and its
+# last, heavily damped steps move along a nearly flat valley of the cost, where the cameras' 1e-9
+# round-trip differences move a vertex 0.23 mm (cost 1339.44476 against 1339.44473, the same 37
+# evaluations). Twelve iterations compare what the formats carry.
+OPTIONS = Options(resolution=64, iterations=12)
 
 
 def run(*args):
