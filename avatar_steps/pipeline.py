@@ -67,7 +67,7 @@ class Options:
     merge, smooth, refine : the paper's mapping (``mapping.reshape_paper``) and the iterations of
         the silhouette refinement after it (0: none).
     shape, faces : the reference's phenotype (six values in 0..1) and its decimation (triangles).
-    iterations, freeform : Levenberg-Marquardt (a bound: it stops at a gain under 1 %) and free-form iterations of the fit.
+    iterations, freeform : the fit's Levenberg-Marquardt (at most; it stops at a 1 % gain) and free-form iterations.
     """
 
     resolution: int = 128
