@@ -163,7 +163,9 @@ def test_a_failing_job_fails_alone_on_slurm(slurm, tmp_path, wolf):
             }
         )
     )
-    targets = [str(res / d / "v4_r48" / "skeleton.json") for d in ("good", "bad")]
+    # Up to the hull (render, segment, calibrate, hull): enough for a failure to stop its own
+    # chain and no other; each SLURM job costs about 14 s of submission and polling here.
+    targets = [str(res / d / "v4_r48" / "hull.npz") for d in ("good", "bad")]
     cmd = [
         SNAKEMAKE,
         *targets,
@@ -192,7 +194,7 @@ def test_a_failing_job_fails_alone_on_slurm(slurm, tmp_path, wolf):
     ]
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, timeout=900)
     assert p.returncode != 0
-    assert (res / "good" / "v4_r48" / "skeleton.json").is_file()  # the others finished
+    assert (res / "good" / "v4_r48" / "hull.npz").is_file()  # the others finished
     assert not (res / "bad" / "silhouettes" / "masks").exists()  # nothing half-written
     log = (res / "logs" / "segment" / "bad.log").read_text()
     assert "view_02" in log and "image" in log
@@ -201,4 +203,4 @@ def test_a_failing_job_fails_alone_on_slurm(slurm, tmp_path, wolf):
     out = q.stdout + q.stderr
     assert q.returncode == 0, out[-3000:]
     assert "render_dataset" not in out  # only what was missing ran
-    assert (res / "bad" / "v4_r48" / "skeleton.json").is_file()
+    assert (res / "bad" / "v4_r48" / "hull.npz").is_file()
