@@ -168,7 +168,7 @@ def _cut_by_frame(cameras, frame: _Frame, h_all, views, summary) -> list:
                     "cut_by_frame",
                     sev,
                     f"the subject {'is cut by' if sev != 'note' else 'touches'} the {b} border{at}: "
-                    f"{views[c.id]['border_px'][b]} px on the border, {lost:.1%} of the subject outside the frame",
+                    f"{views[c.id]['border_px'][b]} px on the border, the hull puts {lost:.1%} of the subject outside the frame",
                     view=c.id,
                     value=lost,
                     threshold=thr,
