@@ -39,6 +39,7 @@ from avatar_steps.lsq import levenberg_marquardt
 from avatar_steps.mapping import sample_image, silhouette_fields
 from avatar_steps.skinning import FD_STEP, SkinnedPoints
 from avatar_steps.skirt import skirt_layer, with_layer
+from avatar_steps.underbody import body_under_clothes
 
 # Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
 # skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
@@ -86,6 +87,7 @@ class FitResult:
     # before the free-form layer: set by :func:`fit_avatar`, None from :func:`fit_body` alone.
     body_vertices: np.ndarray | None = None
     body_faces: np.ndarray | None = None  # its faces (the avatar's may add a skirt layer)
+    under_vertices: np.ndarray | None = None  # the body under clothes that show (avatar_steps.underbody), else None
 
 
 @lru_cache(maxsize=4)
@@ -405,11 +407,10 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
 
     Returns
     -------
-    (FitResult, vertices (N, 3), faces (F, 3), timings_s dict): the vertices are the body after
-    the free-form layer, then a skirt layer's where the silhouettes bridge the legs
-    (:mod:`avatar_steps.skirt`: appended, the body's faces inside it left out);
-    ``FitResult.body_vertices``/``body_faces`` the body's topology before it (the body model at
-    the fitted parameters).
+    (FitResult, vertices (N, 3), faces (F, 3), timings_s dict): the body after the free-form
+    layer, then a skirt layer's vertices where the silhouettes bridge the legs (appended, the
+    body's faces inside it left out); ``FitResult.body_vertices``/``body_faces`` the body model
+    at the fitted parameters, ``under_vertices`` the body under the clothes, in that topology.
     """
     from threadpoolctl import threadpool_limits
 
@@ -422,23 +423,16 @@ def fit_avatar(cameras, masks, start: dict, hull=None, reference=None, iteration
 def _fit_avatar(cameras, masks, start, hull, reference, iterations, freeform):
     t = time.perf_counter()
     fields = silhouette_fields(masks)  # one distance transform per mask, for the fit and the refinement
-    res = fit_body(
-        cameras,
-        masks,
-        start["shape"],
-        start["body_pose"],
-        start["scale"],
-        start["rotation"],
-        start["translation"],
-        max_iterations=iterations,
-        fields=fields,
-    )
+    keys = ("shape", "body_pose", "scale", "rotation", "translation")
+    res = fit_body(cameras, masks, *(start[k] for k in keys), max_iterations=iterations, fields=fields)
     t_fit = time.perf_counter() - t
-    if reference is not None and reference.map_faces is not None:
-        V, F, parts = reference.follow(res.vertices), reference.faces, reference.parts
-    else:
-        V, F, parts = res.vertices, body_mod.rig().faces, body_mod.rig().parts
+    topology = reference is not None and reference.map_faces is not None
+    follow = reference.follow if topology else np.asarray
+    F, parts = (reference.faces, reference.parts) if topology else (body_mod.rig().faces, body_mod.rig().parts)
+    V = follow(res.vertices)
     res.body_vertices, res.body_faces = V, F  # refine_surface works on a copy
+    under = body_under_clothes(res)
+    res.under_vertices = None if under is None else follow(under)
     times = {"fit_body": t_fit, "fit_freeform": 0.0, "fit_skirt": 0.0}
     if freeform > 0:
         t = time.perf_counter()

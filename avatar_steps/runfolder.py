@@ -267,12 +267,14 @@ def write_candidate(run: Path, name: str, X, F, attrs: dict) -> None:
 
 
 def write_fit(run: Path, res, V, F, parts, extra: dict) -> None:
-    """avatar_fit.ply (grey, a part label per vertex), avatar_body.ply (the same topology before the
-    free-form layer: ``res.body_vertices``) and fit.json (the fitted body's parameters)."""
+    """avatar_fit.ply (grey, a part label per vertex), avatar_body.ply (the same topology: the body
+    under the clothes, ``res.under_vertices``, where the fit says clothes are worn, else the body
+    before the free-form layer, ``res.body_vertices``) and fit.json (the fitted body's parameters)."""
     lp = layer_parts(parts, V)
     io.write_ply(run / AVATAR_FIT, V, F, colors=grey(len(V)), vertex_attributes={"part": lp.astype(np.int32)})
     if res.body_vertices is not None:
-        B, BF = res.body_vertices, F if res.body_faces is None else res.body_faces
+        B = res.body_vertices if res.under_vertices is None else res.under_vertices
+        BF = F if res.body_faces is None else res.body_faces
         io.write_ply(run / AVATAR_BODY, B, BF, colors=grey(len(B)), vertex_attributes={"part": parts.astype(np.int32)})
     io.write_json(
         run / FIT_INFO,

@@ -54,8 +54,8 @@ def hull_surface_metrics(run: Path, ds: Dataset | None) -> dict:
 
 
 def body_metrics(run: Path, ds: Dataset | None) -> dict:
-    """Where gt/body.ply holds the body under the clothes: the fitted body before the free-form
-    layer (avatar_body.ply) against it, ``body_surface_mean_m`` and ``_p95_m``, and its joints
+    """Where gt/body.ply holds the body under the clothes: the estimate of it (avatar_body.ply,
+    :mod:`avatar_steps.underbody`) against it, ``body_surface_mean_m`` and ``_p95_m``, and its joints
     against gt/joints.json, ``body_mpjpe_m`` (the same as ``fit_mpjpe_m``)."""
     gt = None if ds is None else ds.root / "gt" / "body.ply"
     if gt is None or not gt.is_file() or not (run / rf.AVATAR_BODY).is_file():
