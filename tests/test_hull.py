@@ -80,6 +80,71 @@ def test_box_contains_the_subject(wolf_views, wolf_mesh):
     assert np.all(v.min(0) - lo < 0.10) and np.all(hi - v.max(0) < 0.10)
 
 
+def test_box_is_highs_box_and_refuses_frustums_that_miss(wolf_views, monkeypatch):
+    from avatar_steps.hull import grid
+
+    cams, _, truth = wolf_views
+    lo, hi = hull.silhouette_box(cams, truth)
+    # HiGHS on the same half-spaces, scaled to metres (its tolerance is absolute).
+    A, b = grid.frustum_rows(cams, truth)
+    n = np.linalg.norm(A, axis=1)
+    A, b = A / n[:, None], b / n
+    for ax in range(3):
+        e = np.eye(3)[ax]
+        assert abs(grid._highs(e, A, b, 100.0)[ax] - lo[ax]) < 1e-9
+        assert abs(grid._highs(-e, A, b, 100.0)[ax] - hi[ax]) < 1e-9
+    # Where the simplex loses a program to rounding, HiGHS solves it: the same box.
+    monkeypatch.setattr("cv2.solveLP", lambda c, C, eps: (-3, np.zeros(3)))
+    lo2, hi2 = hull.silhouette_box(cams, truth)
+    assert np.abs(lo2 - lo).max() < 1e-9 and np.abs(hi2 - hi).max() < 1e-9
+    monkeypatch.undo()
+    # Two opposite views, each seeing the subject only at its own left edge: parallel wedges.
+    i, j = 0, len(cams) // 2
+    edge = [np.zeros_like(truth[i]), np.zeros_like(truth[j])]
+    for m in edge:
+        m[m.shape[0] // 2 : m.shape[0] // 2 + 4, :4] = True
+    with pytest.raises(ValueError, match="frustums do not intersect"):
+        hull.silhouette_box([cams[i], cams[j]], edge)
+    A, b = grid.frustum_rows([cams[i], cams[j]], edge)
+    assert grid._highs(np.eye(3)[0], A, b, 100.0) is None
+
+
+def test_box_agrees_with_highs_on_random_cameras():
+    """300 sets of 3 to 16 random cameras around a random box, some masks shifted off it."""
+    from avatar_steps.cameras import look_at
+    from avatar_steps.hull import grid
+
+    rng = np.random.default_rng(7)
+    worst, refused = 0.0, 0
+    for trial in range(300):
+        W, H = (int(v) for v in rng.integers(100, 1200, 2))
+        f = rng.uniform(0.5, 3) * max(W, H)
+        K = np.array([[f, 0, W / 2], [0, f, H / 2], [0, 0, 1.0]])
+        centre = rng.normal(0, 0.3, 3) + [0, 0.9, 0]
+        cams, masks = [], []
+        for i in range(int(rng.integers(3, 17))):
+            az, el, r = rng.uniform(0, 2 * np.pi), rng.uniform(-0.5, 0.8), rng.uniform(1.5, 6)
+            eye = centre + r * np.array([np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az)])
+            cams.append(Camera(f"view_{i:02d}", W, H, K, *look_at(eye, centre + rng.normal(0, 0.1, 3))))
+            uv, _ = cams[-1].project(centre + rng.uniform(-0.3, 0.3, (50, 3)) * [1, 3, 1])
+            uv = np.clip(np.round(uv + (rng.normal(0, 50, 2) if trial % 4 == 0 else 0)), 0, [W - 1, H - 1]).astype(int)
+            m = np.zeros((H, W), bool)
+            m[uv[:, 1].min() : uv[:, 1].max() + 1, uv[:, 0].min() : uv[:, 0].max() + 1] = True
+            masks.append(m)
+        A, b = grid.frustum_rows(cams, masks)
+        n = np.linalg.norm(A, axis=1)  # rows in metres: HiGHS's tolerance is absolute
+        want = [grid._highs(s * e, A / n[:, None], b / n, 100.0) for e in np.eye(3) for s in (1, -1)]
+        if any(x is None for x in want):
+            with pytest.raises(ValueError, match="frustums do not intersect"):
+                hull.silhouette_box(cams, masks)
+            refused += 1
+            continue
+        lo, hi = hull.silhouette_box(cams, masks)
+        got = [v for ax in range(3) for v in (lo[ax], hi[ax])]
+        worst = max(worst, max(abs(g - x[k // 2]) for k, (g, x) in enumerate(zip(got, want))))
+    assert worst < 1e-9 and 0 < refused < 150, (worst, refused)
+
+
 def test_hole_filling_closes_a_cavity():
     occ = np.zeros((9, 9, 9), bool)
     occ[1:8, 1:8, 1:8] = True

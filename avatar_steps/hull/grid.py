@@ -47,10 +47,36 @@ def silhouette_box(
     Each view contributes the four half-spaces through its centre and the edges
     of the bounding rectangle of its silhouette (grown by ``margin_px``), and
     z_cam > 0; the box of that convex polytope comes from six linear programs.
-    It contains every point that projects into all silhouettes.
+    It contains every point that projects into all silhouettes. The programs (three variables,
+    a few dozen constraints) go to OpenCV's simplex (``cv2.solveLP``), where SciPy's HiGHS would
+    cost a cold process half a second to import and start; HiGHS takes the rare program that the
+    simplex loses to rounding, and confirms a refusal. The boxes agree with HiGHS's on the rows
+    scaled to metres within 1e-9 m (docs/performance.md).
     """
-    from scipy.optimize import linprog
+    import cv2
 
+    A, b = frustum_rows(cameras, masks, margin_px)
+    # solveLP maximises c . y over A y <= b, y >= 0: y = X + R, within a box of +-R metres.
+    R = 100.0
+    C = np.hstack([np.vstack([A, np.eye(3)]), np.concatenate([b + R * A.sum(axis=1), np.full(3, 2 * R)])[:, None]])
+    eps = 1e-12 * float(np.abs(C).max())  # its tolerance, in the constraints' units
+    lo, hi = np.zeros(3), np.zeros(3)
+    for ax in range(3):
+        for sign, out in ((-1.0, lo), (1.0, hi)):
+            c = np.zeros(3)
+            c[ax] = sign
+            status, y = cv2.solveLP(c, C, eps)
+            if status in (cv2.SOLVELP_SINGLE, cv2.SOLVELP_MULTI):
+                out[ax] = float(np.ravel(y)[ax]) - R
+            elif (x := _highs(-c, A, b, R)) is None:  # a refusal is confirmed by HiGHS
+                raise ValueError("the silhouettes' frustums do not intersect: cameras and masks disagree")
+            else:
+                out[ax] = x[ax]
+    return lo, hi
+
+
+def frustum_rows(cameras: list[Camera], masks: list[np.ndarray], margin_px: float = 1.0):
+    """(A (5 V, 3), b (5 V,)): the views' half-spaces ``A X <= b`` of :func:`silhouette_box`."""
     A, b = [], []
     for cam, m in zip(cameras, masks):
         x0, y0, x1, y1 = mask_bounds(m)
@@ -59,7 +85,7 @@ def silhouette_box(
         u0, u1 = x0 - 0.5 - margin_px, x1 + 0.5 + margin_px
         v0, v1 = y0 - 0.5 - margin_px, y1 + 0.5 + margin_px
         P = cam.P
-        # u >= u0  <=>  (P0 - u0 P2) . X >= 0 (for points in front); linprog wants A x <= b.
+        # u >= u0  <=>  (P0 - u0 P2) . X >= 0 (for points in front); as rows of A X <= b.
         for row in (
             P[0] - u0 * P[2],
             u1 * P[2] - P[0],
@@ -69,17 +95,15 @@ def silhouette_box(
         ):
             A.append(-row[:3])
             b.append(row[3])
-    A, b = np.array(A), np.array(b)
-    lo, hi = np.zeros(3), np.zeros(3)
-    for ax in range(3):
-        for sign, out in ((1.0, lo), (-1.0, hi)):
-            c = np.zeros(3)
-            c[ax] = sign
-            res = linprog(c, A_ub=A, b_ub=b, bounds=[(-100, 100)] * 3, method="highs")
-            if res.status != 0:
-                raise ValueError("the silhouettes' frustums do not intersect: cameras and masks disagree")
-            out[ax] = res.x[ax]
-    return lo, hi
+    return np.array(A), np.array(b)
+
+
+def _highs(c, A, b, R):
+    """SciPy's HiGHS on min c . X, A X <= b, |X| <= R: the solution, or None where infeasible."""
+    from scipy.optimize import linprog
+
+    res = linprog(c, A_ub=A, b_ub=b, bounds=[(-R, R)] * 3, method="highs")
+    return res.x if res.status == 0 else None
 
 
 def mask_bounds(m: np.ndarray) -> tuple[int, int, int, int]:
