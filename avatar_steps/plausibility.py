@@ -18,6 +18,10 @@ from avatar_steps import check, reference
 # A view whose avatar silhouette overlaps the subject's by less than this (IoU) is flagged: the
 # fitted and paper avatars of every synthetic and captured set are above 0.9 in every view.
 MIN_VIEW_IOU = 0.8
+# An avatar whose silhouettes overlap the subject's by less than this on average is doubtful: set
+# on the population's calibration half (128^3), where it flags 7 of the 8 fits over 4 cm MPJPE at
+# 8 views and 3 of the 42 others, 15 of 16 and 9 of 34 at 4 views (docs/reliability.md).
+MIN_MEAN_IOU = 0.95
 
 
 def check_warnings(cams, masks, margin_px: int = 0) -> list:
@@ -31,10 +35,12 @@ def check_warnings(cams, masks, margin_px: int = 0) -> list:
 
 
 def avatar_warnings(vertices, faces, cams, masks) -> list:
-    """Views where the avatar's silhouette disagrees with the subject's (IoU below MIN_VIEW_IOU)."""
-    out = []
+    """Views where the avatar's silhouette disagrees with the subject's (IoU below MIN_VIEW_IOU),
+    unusable; and the avatar as a whole where its mean IoU is below MIN_MEAN_IOU, doubtful."""
+    out, ious = [], []
     for c, a, m in zip(cams, reference.silhouettes(vertices, faces, cams), masks):
         iou = reference.silhouette_iou(a, m)
+        ious.append(iou)
         if iou < MIN_VIEW_IOU:
             out.append(
                 {
@@ -45,4 +51,15 @@ def avatar_warnings(vertices, faces, cams, masks) -> list:
                     f"(at least {MIN_VIEW_IOU} expected)",
                 }
             )
+    mean = sum(ious) / max(len(ious), 1)
+    if ious and mean < MIN_MEAN_IOU:
+        out.append(
+            {
+                "code": "avatar_disagrees_overall",
+                "severity": "doubtful",
+                "view": None,
+                "message": f"the avatar's silhouettes overlap the subject's by IoU {mean:.3f} on average "
+                f"(at least {MIN_MEAN_IOU} expected): its pose may be wrong, as under a thick garment",
+            }
+        )
     return out

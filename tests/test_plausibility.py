@@ -100,7 +100,12 @@ def test_avatar_disagreement(wolf):
     assert plausibility.avatar_warnings(gv, gf, cams, masks) == []
     moved = gv + np.array([0.25, 0.0, 0.0])  # a quarter metre aside: the silhouettes disagree
     warnings = plausibility.avatar_warnings(moved, gf, cams, masks)
-    assert [w["view"] for w in warnings] == [c.id for c in cams]
+    assert [w["view"] for w in warnings] == [c.id for c in cams] + [None]
+    assert warnings[-1]["code"] == "avatar_disagrees_overall"
+    # A centimetre aside (IoU 0.86 and 0.90): every view over 0.8, their mean under 0.95.
+    warnings = plausibility.avatar_warnings(gv + np.array([0.01, 0.0, 0.0]), gf, cams, masks)
+    assert [(w["code"], w["severity"], w["view"]) for w in warnings] == [("avatar_disagrees_overall", "doubtful", None)]
+    assert "by IoU 0.87" in warnings[0]["message"] and "on average" in warnings[0]["message"], warnings
 
 
 def test_a_grey_image_against_a_colour_plate(wolf, tmp_path):
