@@ -48,8 +48,8 @@ def silhouette_box(
     of the bounding rectangle of its silhouette (grown by ``margin_px``), and
     z_cam > 0; the box of that convex polytope comes from six linear programs.
     It contains every point that projects into all silhouettes. The programs (three variables,
-    a few dozen constraints) go to OpenCV's simplex (``cv2.solveLP``), where SciPy's HiGHS would
-    cost a cold process half a second to import and start; HiGHS takes the rare program that the
+    a few dozen constraints) go to OpenCV's simplex (``cv2.solveLP``), where SciPy's HiGHS costs
+    a cold hull stage about 0.2 s to import and start; HiGHS takes the rare program that the
     simplex loses to rounding, and confirms a refusal. The boxes agree with HiGHS's on the rows
     scaled to metres within 1e-9 m (docs/performance.md).
     """
