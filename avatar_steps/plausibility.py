@@ -51,8 +51,8 @@ def avatar_warnings(vertices, faces, cams, masks) -> list:
                     f"(at least {MIN_VIEW_IOU} expected)",
                 }
             )
-    mean = sum(ious) / max(len(ious), 1)
-    if ious and mean < MIN_MEAN_IOU:
+    mean = sum(ious) / len(ious) if ious else 1.0
+    if mean < MIN_MEAN_IOU:
         out.append(
             {
                 "code": "avatar_disagrees_overall",
