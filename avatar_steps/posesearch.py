@@ -15,7 +15,9 @@ hull's height and stood on its floor at its centre; the geometric skeleton, wher
 is one more. Each gets a short fit on views at half size. The best start of each of the two
 leading facings is then refined alike (:func:`refine_arms`): one arm put elsewhere (down, level,
 on the hip, its forearm bent forwards or up), the best kept, then the other arm likewise, since
-people hold each arm its own way; then fitted on at full size; the lowest robust cost wins.
+people hold each arm its own way; then fitted on at full size; the lowest robust cost wins, and
+its arms are refined once more from where its full-size fit ended (it may be a twin, whose arms
+were refined facing the other way).
 
 Frames: world metres, +Y up, the subject standing on the hull's lowest voxels.
 """
@@ -165,8 +167,10 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
     Every hypothesis gets :data:`SEARCH_ITERATIONS` of the robust fit on views at
     :data:`SEARCH_SCALE`; the best of the two leading facings (:func:`finalists`) and each one's
     :func:`twin` are refined and fitted on for :data:`FINAL_ITERATIONS` at full size; the lowest cost there, times one plus the share of
-    its feet outside the silhouettes (:func:`avatar_steps.facing.feet_outside`), wins. Raises ValueError when no hypothesis
-    gives a finite body (cameras that do not look at the hull).
+    its feet outside the silhouettes (:func:`avatar_steps.facing.feet_outside`), wins; its arms
+    are refined again from its full-size fit (:func:`refine_arms`), the refined body winning where
+    its full-size cost is lower. Raises ValueError when no hypothesis gives a finite body (cameras
+    that do not look at the hull).
 
     The short fits of a round run in :func:`avatar_steps.workers.worker_count` processes, every
     fit in one BLAS thread: the same result for any number of workers.
@@ -264,19 +268,29 @@ def _search(occupancy, origin, voxel_size, start, shorts, fulls) -> PoseSearch:
     if not finals:
         raise ValueError("no posed body model gives a finite projection in every view")
     plausible = [c for c in finals if not c[1].implausible]
-    _, best, final = min(plausible or finals, key=lambda c: c[0])
+    score, best, fitted = min(plausible or finals, key=lambda c: c[0])
+    # The winner's arms put elsewhere once more, from its full-size fit: a twin or a mended start
+    # carries the arms of the body it was turned from, refined while that one faced the other way
+    # (on the calibration half at 4 views this took the MPJPE's p90 from 8.0 to 5.5 cm).
+    again = Hypothesis(best.name, state(fitted))
+    if shorts([again])[0]:
+        (arms,), more = refine_arms([again], shorts)
+        tried.extend(more[0])
+        got = final([arms])[0] if arms is not again else None
+        if got is not None and not arms.implausible and got[0] < score:
+            score, best, fitted = got
     winner = best.name
-    sil = reference.silhouettes(final.vertices, body_mod.rig().faces, cameras)
+    sil = reference.silhouettes(fitted.vertices, body_mod.rig().faces, cameras)
     iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)]))
     inside = float(np.mean([(a & m).sum() / max(a.sum(), 1) for a, m in zip(sil, masks)]))
-    J = final.joints
+    J = fitted.joints
     fwd = facing.pelvis_forward(J)
     y0 = frame[0]
     return PoseSearch(
         {k: np.asarray(v, float) for k, v in J.items()},
         fwd,
         float(J["head_top"][1] - y0),
-        final,
+        fitted,
         winner,
         [
             {

@@ -308,3 +308,13 @@ def test_the_second_finalist_gets_its_twin(tmp_path):
     sk, body = _population_pose(tmp_path, 103, 4)
     assert evaluate.swapped_limbs(sk.joints, body.joints) == [], sk.search["winner"]
     assert _mpjpe(sk.joints, body.joints) <= 0.06
+
+
+def test_the_winners_arms_are_refined_again(tmp_path):
+    """Calibration member 34 at 4 views holds both arms out, the forearms bent forwards. Its
+    leading finalist put both hands on the hips, which ends its arm refinement (both arms moved),
+    and won so (6.5 cm MPJPE). Refined again from the winner's full-size fit, the right arm goes
+    level and the left forearm forwards (0.6 cm)."""
+    sk, body = _population_pose(tmp_path, 34, 4)
+    assert evaluate.swapped_limbs(sk.joints, body.joints) == [], sk.search["winner"]
+    assert _mpjpe(sk.joints, body.joints) <= 0.02, sk.search["winner"]
