@@ -237,9 +237,9 @@ def test_labels_name_the_garments(clothed, name):
     assert parts["parts"] == list(synthetic.body_mod.PARTS)
 
 
-def test_timing_and_determinism(clothed, tmp_path):
-    for name, (*_, seconds) in clothed.items():
-        assert seconds < 20, (name, seconds)  # about 3 to 6 s on two shared cores
+def test_determinism(clothed, tmp_path):
+    # No bound on the render's time here (about 3 to 6 s on two cores, 21 s on a loaded machine):
+    # a timed test fails with the machine's load, not with the code.
     spec, folder, *_ = clothed["clothed_tshirt"]
     render("clothed_tshirt", tmp_path / "again")
     assert folder_digest(tmp_path / "again") == folder_digest(folder)

@@ -256,8 +256,8 @@ def test_hostile_dataset(name, damage, needles, damaged, tmp_path):
 
 
 def test_a_decompression_bomb_is_refused_from_its_header(damaged, tmp_path):
-    """20000x20000 pixels in 389 KB: refused from the header in under 2 s and 300 MB (decoding it
-    would take 400 MB of pixels and seconds)."""
+    """20000x20000 pixels in 389 KB: refused from the header within 300 MB (decoding it would take
+    400 MB of pixels and seconds)."""
     (damaged / "images" / "view_00.png").write_bytes(_png(20000, 20000))
     assert (damaged / "images" / "view_00.png").stat().st_size < 500_000
     probe = (
@@ -272,8 +272,9 @@ def test_a_decompression_bomb_is_refused_from_its_header(damaged, tmp_path):
     p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     rc, wall, rss = p.stdout.split()
     _one_line(int(rc), p.stderr, ["view_00.png", "megapixels"])
-    assert float(wall) < 2.0, wall
-    assert int(rss) < 300 * 2**20, f"{int(rss) / 2**20:.0f} MB"
+    # Refused from the header: decoding would take 400 MB of pixels. The wall time (under 0.5 s
+    # on a quiet machine) is not asserted: it follows the machine's load.
+    assert int(rss) < 300 * 2**20, f"{int(rss) / 2**20:.0f} MB in {float(wall):.1f} s"
 
 
 def test_a_population_spec_with_an_unknown_range(tmp_path):
