@@ -238,8 +238,8 @@ def test_labels_name_the_garments(clothed, name):
 
 
 def test_determinism(clothed, tmp_path):
-    # No bound on the render's time here (about 3 to 6 s on two cores, 21 s on a loaded machine):
-    # a timed test fails with the machine's load, not with the code.
+    # No bound on the render's time here (20.8 s once for the jacket on a loaded machine): a timed
+    # test fails with the machine's load, not with the code.
     spec, folder, *_ = clothed["clothed_tshirt"]
     render("clothed_tshirt", tmp_path / "again")
     assert folder_digest(tmp_path / "again") == folder_digest(folder)

@@ -272,8 +272,8 @@ def test_a_decompression_bomb_is_refused_from_its_header(damaged, tmp_path):
     p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     rc, wall, rss = p.stdout.split()
     _one_line(int(rc), p.stderr, ["view_00.png", "megapixels"])
-    # Refused from the header: decoding would take 400 MB of pixels. The wall time (under 0.5 s
-    # on a quiet machine) is not asserted: it follows the machine's load.
+    # Refused from the header: decoding would take 400 MB of pixels. The wall time is not
+    # asserted: it follows the machine's load (2.8 s once under four other processes).
     assert int(rss) < 300 * 2**20, f"{int(rss) / 2**20:.0f} MB in {float(wall):.1f} s"
 
 
