@@ -18,6 +18,7 @@ import numpy as np
 
 from avatar_steps import cache
 from avatar_steps.io import REPO_ROOT
+from avatar_steps.transforms import affine, minimal_rotation, twist_to
 
 MODEL_TO_WORLD = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
 
@@ -111,12 +112,12 @@ def model():
     return m
 
 
-def identity_state(shapes):
+def identity_state(shapes, weighted_only: bool = False):
     """Blend coefficients (B, 624) and rest bone transforms (B, J, 4, 4), model frame, for shapes (B, 6).
 
-    The library's ``_prepare_identity_state`` with its two blends of the bone heads and tails as
-    matrix products (its einsum took half the time).
-    """
+    The library's ``_prepare_identity_state`` with its bone heads' and tails' blends as matrix
+    products (its einsum took half the time); ``weighted_only`` (the fit's): over the targets a
+    shape weights, as :func:`blend_targets` (8 times faster; the ground truth keeps all)."""
     from body_models.anny import _core as core  # pinned body-models==0.26.2
 
     m = model()
@@ -138,8 +139,9 @@ def identity_state(shapes):
     )
     dh, dt = _bone_blendshapes()
     J = dh.shape[1] // 3
-    heads = np.asarray(a.template_bone_heads) + (coeff @ dh).reshape(-1, J, 3)
-    tails = np.asarray(a.template_bone_tails) + (coeff @ dt).reshape(-1, J, 3)
+    nz = np.flatnonzero(np.any(coeff != 0, axis=0)) if weighted_only else slice(None)
+    heads = np.asarray(a.template_bone_heads) + (coeff[:, nz] @ dh[nz]).reshape(-1, J, 3)
+    tails = np.asarray(a.template_bone_tails) + (coeff[:, nz] @ dt[nz]).reshape(-1, J, 3)
     rest = core._skeleton_transforms_from_heads_tails(
         m._runtime.xp, heads, tails, a.bone_rolls_rotmat, a.y_axis, a.degenerate_rotation
     )
@@ -150,32 +152,32 @@ def identity_state(shapes):
 def _bone_blendshapes():
     """The bone heads' and tails' shape targets, (S, 3J) each."""
     a = model()._assets
-    return tuple(
-        np.ascontiguousarray(np.asarray(x).reshape(len(np.asarray(x)), -1))
-        for x in (a.bone_heads_blendshapes, a.bone_tails_blendshapes)
-    )
+    pairs = (a.bone_heads_blendshapes, a.bone_tails_blendshapes)
+    return tuple(np.ascontiguousarray(np.asarray(x).reshape(len(np.asarray(x)), -1)) for x in pairs)
 
 
-def identity(shapes, vertex_indices=None) -> dict:
+def identity(shapes, vertex_indices=None, fast: bool = False) -> dict:
     """The model's phenotype-dependent state (rest skeleton, rest vertices) for shapes (B, 6).
 
     body-models blends its 624 shape targets through a copy of the whole target array on every
     forward call (~0.3 s); here they are blended from the stored (contiguous) array, only at
     ``vertex_indices`` when given (the other rest vertices are then the template's and must not
-    be skinned). Same numbers as the library's ``prepare_identity`` (tests/test_fit.py).
+    be skinned). Same numbers as the library's ``prepare_identity`` (tests/test_fit.py); ``fast``
+    blends the whole mesh over the targets a shape weights (:func:`blend_targets`), as a sample.
     """
     shapes = np.asarray(shapes, np.float64).reshape(-1, 6)
-    key = shapes.tobytes() if vertex_indices is None else None
+    key = (shapes.tobytes(), fast) if vertex_indices is None else None
     if key in _IDENTITY:  # posing one phenotype three times (its skeleton, vertices, transforms)
         return _IDENTITY[key]
-    coeff, rest_skeleton = identity_state(shapes)
+    coeff, rest_skeleton = identity_state(shapes, weighted_only=fast)
     template = np.asarray(model()._assets.template_vertices)
     rest = np.repeat(template[None], len(shapes), axis=0)
     targets = _targets(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
     sel = slice(None) if vertex_indices is None else np.asarray(vertex_indices)
     # The whole mesh (the synthetic ground truth, its digest pinned) by the whole product; a
     # sample as the fit's skinned sample blends it, to the last bit.
-    blended = coeff.astype(np.float32) @ targets if vertex_indices is None else blend_targets(coeff, targets)
+    whole = vertex_indices is None and not fast
+    blended = coeff.astype(np.float32) @ targets if whole else blend_targets(coeff, targets)
     rest[:, sel] += blended.reshape(len(shapes), -1, 3)
     out = {"rest_skeleton_transforms": rest_skeleton, "rest_vertices": rest}
     if key is not None:
@@ -206,13 +208,16 @@ def _targets(vertex_indices: tuple | None) -> np.ndarray:
     return np.ascontiguousarray(b.reshape(b.shape[0], -1))  # a view when contiguous (float32, as stored)
 
 
-def forward(params: dict, skeleton: bool = False, vertex_indices=None):
+def forward(params: dict, skeleton: bool = False, vertex_indices=None, fast: bool = False):
     """The model's vertices (B, N, 3) (or bone transforms (B, J, 4, 4)) in its own frame, from
-    ``params`` as ``get_rest_pose`` gives them (with ``shape``), rows with one shape sharing its state."""
+    ``params`` as ``get_rest_pose`` gives them (with ``shape``), rows with one shape sharing its
+    state. ``fast`` (the fit's): the shape and the skinning blended over the weights that are not
+    zero, as the fit's sample is (2 times faster; the ground truth keeps the whole products, its
+    digest pinned)."""
     m = model()
     shapes = np.asarray(params["shape"], np.float64).reshape(-1, 6)
     uniq, inv = np.unique(shapes, axis=0, return_inverse=True)
-    ident = identity(uniq, vertex_indices)
+    ident = identity(uniq, vertex_indices, fast)
     ident = {k: v[inv.ravel()] for k, v in ident.items()}
     p = {k: v for k, v in params.items() if k != "shape"}
     if skeleton:
@@ -221,17 +226,18 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None):
     # array per call) as one matrix product of the dense weights: 5 to 10 times faster.
     from body_models._common import skinning
 
-    T = np.asarray(
-        m.prepare_pose(p["body_pose"], p["head_pose"], p["hand_pose"], identity=ident)["skinning_transforms"]
-    )
+    T = m.prepare_pose(p["body_pose"], p["head_pose"], p["hand_pose"], identity=ident)["skinning_transforms"]
+    T = np.asarray(T)
     rest = ident["rest_vertices"]
     if vertex_indices is not None:
         rest = rest[:, np.asarray(vertex_indices)]
-    W = _dense_weights(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()))
+    W = _dense_weights(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()), fast)
     B, J = T.shape[:2]
-    blend = (W @ T[:, :, :3, :].transpose(1, 0, 2, 3).reshape(J, B * 12)).reshape(len(W), B, 3, 4).transpose(1, 0, 2, 3)
+    blend = (
+        (W @ T[:, :, :3, :].transpose(1, 0, 2, 3).reshape(J, B * 12)).reshape(W.shape[0], B, 3, 4).transpose(1, 0, 2, 3)
+    )
     x = rest.astype(np.float64)
-    v = blend[..., 3] + blend[..., 0] * x[..., 0:1] + blend[..., 1] * x[..., 1:2] + blend[..., 2] * x[..., 2:3]
+    v = affine(blend, x)
     return np.asarray(
         skinning.apply_global_transform(
             v, p.get("global_rotation"), p.get("global_translation"), m.rotation_type, xp=np
@@ -239,9 +245,10 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None):
     )
 
 
-@lru_cache(maxsize=2)
-def _dense_weights(vertex_indices: tuple | None) -> np.ndarray:
-    """(V, J) skinning weights of the model (its compact per-vertex slots, dense)."""
+@lru_cache(maxsize=4)
+def _dense_weights(vertex_indices: tuple | None, sparse: bool = False):
+    """(V, J) skinning weights of the model (its compact per-vertex slots, dense or, about 4
+    bones a vertex, as a SciPy sparse matrix: its products cost a sixth)."""
     m = model()
     cs = m._assets.compact_skinning
     ji, jw = np.asarray(cs.joint_indices), np.asarray(cs.joint_weights, np.float64)
@@ -251,6 +258,10 @@ def _dense_weights(vertex_indices: tuple | None) -> np.ndarray:
     rows = np.repeat(np.arange(len(ji)), ji.shape[1])
     ok = ji.ravel() >= 0
     np.add.at(W, (rows[ok], ji.ravel()[ok]), jw.ravel()[ok])
+    if sparse:
+        from scipy import sparse as sp
+
+        return sp.csr_matrix(W)
     return W
 
 
@@ -302,38 +313,6 @@ class Body:
     parts: np.ndarray
     joints: dict
     bone_transforms: np.ndarray
-
-
-def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (3, 3) turning direction ``a`` onto direction ``b`` (no twist)."""
-    from scipy.spatial.transform import Rotation  # here: 0.2 s of every start-up
-
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    if np.linalg.norm(v) < 1e-9:
-        if c > 0:
-            return np.eye(3)
-        # Half turn about any axis perpendicular to a.
-        axis = np.cross(a, [1.0, 0, 0]) if abs(a[0]) < 0.9 else np.cross(a, [0, 1.0, 0])
-        return Rotation.from_rotvec(np.pi * axis / np.linalg.norm(axis)).as_matrix()
-    angle = np.arctan2(np.linalg.norm(v), c)
-    return Rotation.from_rotvec(angle * v / np.linalg.norm(v)).as_matrix()
-
-
-def twist_to(R: np.ndarray, axis: np.ndarray, current: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Compose ``R`` with the turn about ``axis`` that brings ``current`` (after R) towards ``target``."""
-    from scipy.spatial.transform import Rotation
-
-    axis = axis / np.linalg.norm(axis)
-    c = R @ current
-    c = c - axis * np.dot(c, axis)
-    t = target - axis * np.dot(target, axis)
-    if np.linalg.norm(c) < 1e-9 or np.linalg.norm(t) < 1e-9:
-        return R
-    ang = np.arctan2(np.dot(np.cross(c, t), axis), np.dot(c, t))
-    return Rotation.from_rotvec(ang * axis).as_matrix() @ R
 
 
 @dataclass

@@ -357,13 +357,16 @@ def fit_body(
         evaluations += e
         costs = costs or c[:1]
         costs = [costs[0], c[-1]]
-    r = prob.residuals(prob.vertices(x), every=True)
-    n_data = len(r)
+    # The rms over every vertex and outline pixel: the rows a residual leaves out are zeros, so
+    # the samples of the accepted step's residuals at x serve where it was the last evaluated.
+    samples = last.get((x.tobytes(), id(prob.body))) or prob.sample(prob.vertices(x))
+    r = prob.residuals(None, None, samples)
+    n_data = sum(len(uv) + (0 if near is None else len(near)) for uv, *_, near in samples)
     # The fitted full mesh and its joints, placed as the sampled vertices were.
     pp = prob._params(x[None])
     g = x[-7:]
-    verts = prob.place(body_mod.forward(pp)[0] @ prob.A.T + prob.t0, g)
-    T = body_mod.forward(pp, skeleton=True)[0]
+    verts = prob.place(body_mod.forward(pp, fast=True)[0] @ prob.A.T + prob.t0, g)
+    T = body_mod.forward(pp, skeleton=True, fast=True)[0]
     heads = prob.place(T[:, :3, 3] @ prob.A.T + prob.t0, g)
     Tw = np.tile(np.eye(4), (len(T), 1, 1))
     Tw[:, :3, 3] = heads
@@ -382,7 +385,7 @@ def fit_body(
         sim,
         costs,
         evaluations,
-        float(np.sqrt(np.mean(r[:n_data] ** 2))),
+        float(np.sqrt(np.sum(r**2) / max(n_data, 1))),
     )
 
 

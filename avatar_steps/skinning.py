@@ -11,25 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from avatar_steps import body as body_mod
+from avatar_steps.transforms import affine, right_jacobian, skew
 
 FD_STEP = 1e-3  # finite-difference step (radians, phenotype units)
-
-
-def skew(u: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) cross-product matrices of the vectors u (..., 3)."""
-    S = np.zeros(u.shape + (3,))
-    S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -u[..., 2], u[..., 1], -u[..., 0]
-    S[..., 1, 0], S[..., 2, 0], S[..., 2, 1] = u[..., 2], -u[..., 1], u[..., 0]
-    return S
-
-
-def right_jacobian(w: np.ndarray) -> np.ndarray:
-    """SO(3)'s right Jacobian (3, 3) at the rotation vector w: exp(w + dw) = exp(w) exp(J_r dw)."""
-    t = float(np.linalg.norm(w))
-    K = skew(np.asarray(w, float))
-    if t < 1e-6:
-        return np.eye(3) - 0.5 * K
-    return np.eye(3) - (1 - np.cos(t)) / t**2 * K + (t - np.sin(t)) / t**3 * (K @ K)
 
 
 class SkinnedPoints:
@@ -64,7 +48,7 @@ class SkinnedPoints:
         self.w_below = self.jw[:, :, None] * below[self.ji]  # (n, k, nb)
         self.s_below = self.w_below.sum(axis=1)  # (n, nb)
         self.bones, self.rows = list(bones), list(rows)
-        self.W = body_mod._dense_weights(key)  # (n, J)
+        self.W = body_mod._dense_weights(key, sparse=True)  # (n, J)
 
     def forward(self, shape: np.ndarray, pose: np.ndarray, derivatives: bool = False):
         """Vertices (n, 3); with ``derivatives`` also d v / d shape (n, 3, 6) and
@@ -74,7 +58,7 @@ class SkinnedPoints:
         h = np.where(shape + FD_STEP <= 1.0, FD_STEP, -FD_STEP)  # stay in the phenotype's range
         if derivatives:
             shapes[1:] += np.diag(h)
-        coeff, rest_skeleton = body_mod.identity_state(shapes)
+        coeff, rest_skeleton = body_mod.identity_state(shapes, weighted_only=True)
         B = len(shapes)
         p = m.get_rest_pose(batch_dims=(B,))
         tf = m.prepare_pose(
@@ -85,25 +69,24 @@ class SkinnedPoints:
         )
         T = np.asarray(tf["skinning_transforms"])[:, :, :3, :]  # (B, J, 3, 4)
         nj = T.shape[1]
-        # The blends of all B skeletons as one product of the dense weights (n, J).
+        # The blends of all B skeletons as one product of the weights (n, J).
         blend = (self.W @ T.transpose(1, 0, 2, 3).reshape(nj, B * 12)).reshape(-1, B, 3, 4).transpose(1, 0, 2, 3)
         n = len(self.ji)
         x = (self.template + body_mod.blend_targets(coeff[:1], self.targets).reshape(n, 3)).astype(np.float64)
-        v = blend[0, :, :, 3] + (blend[0, :, :, :3] @ x[:, :, None])[..., 0]
+        v = affine(blend[0], x)
         if not derivatives:
             return v
         dcoeff = (coeff[1:] - coeff[0]) / h[:, None]
         dx = body_mod.blend_targets(dcoeff, self.targets).reshape(6, n, 3).astype(np.float64)
         dblend = (blend[1:] - blend[:1]) / h[:, None, None, None]  # (6, n, 3, 4)
-        dshape = (blend[0, None, :, :, :3] @ dx[..., None])[..., 0]  # (6, n, 3)
-        dshape += dblend[..., 3] + (dblend[..., :3] @ x[None, :, :, None])[..., 0]
+        dshape = affine(blend[0, None, :, :, :3], dx) + affine(dblend, x[None])  # (6, n, 3)
         dshape = dshape.transpose(1, 2, 0)
         # Pose: each vertex's point skinned by each of its bones, summed over those below b.
         G = T[0][self.ji]  # (n, k, 3, 4)
-        gx = G[..., 3] + (G[..., :3] @ x[:, None, :, None])[..., 0]  # (n, k, 3)
+        gx = affine(G, x[:, None])  # (n, k, 3)
         below = self.w_below.transpose(0, 2, 1) @ gx  # (n, nb, 3)
         S = np.asarray(tf["skeleton_transforms"])[0]
-        axes = np.stack([S[j, :3, :3] @ right_jacobian(pose[row]) for j, row in zip(self.bones, self.rows)])
+        axes = S[self.bones, :3, :3] @ right_jacobian(pose[self.rows])
         u = below - self.s_below[:, :, None] * S[self.bones, :3, 3][None]  # (n, nb, 3)
         # d v / d theta_bc = a_c x u = [a_c]_x u: axes (nb, 3, 3), column c the axis a_c; the
         # nb (9, 3) matrices [a_c]_x stacked by (row i, axis c), one batched product.
