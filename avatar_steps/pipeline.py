@@ -300,12 +300,14 @@ def choose_avatar(candidates: dict, F, cams, masks):
     return scores, max(scores, key=scores.get)
 
 
-def fit_stage(cams, masks, info: dict, hull=None, ref=None, iterations: int = 12, freeform: int = 3):
-    """The fit method (avatar_steps.fit) on in-memory views; (FitResult, V, F, timings, silhouette IoU)."""
+def fit_stage(cams, masks, info: dict, hull=None, ref=None, iterations: int = 12, freeform: int = 3, score=True):
+    """The fit method (avatar_steps.fit) on in-memory views; (FitResult, V, F, timings, silhouette
+    IoU, or None unless ``score``: ``reconstruct`` measures the avatar's once, in its check)."""
     res, V, F, times = fit.fit_avatar(cams, masks, info, hull, ref, iterations, freeform)
     if not np.all(np.isfinite(V)):
         raise InputError("(silhouettes and cameras)", "fit", "a fitted body without NaN (the fit diverged)")
-    iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(reference.silhouettes(V, F, cams), masks)]))
+    sil = reference.silhouettes(V, F, cams) if score else []
+    iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)])) if score else None
     return res, V, F, times, iou
 
 
@@ -429,15 +431,9 @@ def run_pipeline(ds: Dataset, options: Options = Options(), avatar: bool = True)
         rec.vertices, rec.joints = rec.paper.candidates[rec.paper.best], al.joints
     if o.method == "fit":
         t = time.perf_counter()
-        res, V, F, _, _ = fit_stage(
-            cams,
-            masks,
-            rec.aligned_info,
-            (h.occupancy, h.grid.origin, h.grid.voxel_size),
-            rec.reference,
-            o.iterations,
-            o.freeform,
-        )
+        box = (h.occupancy, h.grid.origin, h.grid.voxel_size)
+        args = (cams, masks, rec.aligned_info, box, rec.reference, o.iterations, o.freeform)
+        res, V, F, _, _ = fit_stage(*args, score=False)
         timings["fit_body"] = time.perf_counter() - t
         rec.fit, rec.fit_vertices, rec.vertices, rec.joints = res, V, V, res.joints
     rec.faces = F
