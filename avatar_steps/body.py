@@ -223,7 +223,7 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None, fast: boo
     if skeleton:
         return np.asarray(m.forward_skeleton(**p, identity=ident))
     # The library's forward_vertices, with its skinning (9 weighted gathers of a (B, V, 3, 4)
-    # array per call) as one matrix product of the dense weights: 5 to 10 times faster.
+    # array per call) as one matrix product of the weights: 5 to 10 times faster.
     from body_models._common import skinning
 
     T = m.prepare_pose(p["body_pose"], p["head_pose"], p["hand_pose"], identity=ident)["skinning_transforms"]
@@ -231,7 +231,7 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None, fast: boo
     rest = ident["rest_vertices"]
     if vertex_indices is not None:
         rest = rest[:, np.asarray(vertex_indices)]
-    W = _dense_weights(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()), fast)
+    W = _weights(None if vertex_indices is None else tuple(np.asarray(vertex_indices).tolist()), fast)
     B, J = T.shape[:2]
     blend = (
         (W @ T[:, :, :3, :].transpose(1, 0, 2, 3).reshape(J, B * 12)).reshape(W.shape[0], B, 3, 4).transpose(1, 0, 2, 3)
@@ -246,7 +246,7 @@ def forward(params: dict, skeleton: bool = False, vertex_indices=None, fast: boo
 
 
 @lru_cache(maxsize=4)
-def _dense_weights(vertex_indices: tuple | None, sparse: bool = False):
+def _weights(vertex_indices: tuple | None, sparse: bool = False):
     """(V, J) skinning weights of the model (its compact per-vertex slots, dense or, about 4
     bones a vertex, as a SciPy sparse matrix: its products cost a sixth)."""
     m = model()

@@ -306,8 +306,9 @@ def fit_stage(cams, masks, info: dict, hull=None, ref=None, iterations: int = 12
     res, V, F, times = fit.fit_avatar(cams, masks, info, hull, ref, iterations, freeform)
     if not np.all(np.isfinite(V)):
         raise InputError("(silhouettes and cameras)", "fit", "a fitted body without NaN (the fit diverged)")
-    sil = reference.silhouettes(V, F, cams) if score else []
-    iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(sil, masks)])) if score else None
+    iou = None
+    if score:
+        iou = float(np.mean([reference.silhouette_iou(a, m) for a, m in zip(reference.silhouettes(V, F, cams), masks)]))
     return res, V, F, times, iou
 
 

@@ -48,7 +48,7 @@ class SkinnedPoints:
         self.w_below = self.jw[:, :, None] * below[self.ji]  # (n, k, nb)
         self.s_below = self.w_below.sum(axis=1)  # (n, nb)
         self.bones, self.rows = list(bones), list(rows)
-        self.W = body_mod._dense_weights(key, sparse=True)  # (n, J)
+        self.W = body_mod._weights(key, sparse=True)  # (n, J)
 
     def forward(self, shape: np.ndarray, pose: np.ndarray, derivatives: bool = False):
         """Vertices (n, 3); with ``derivatives`` also d v / d shape (n, 3, 6) and
