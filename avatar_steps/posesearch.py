@@ -38,6 +38,7 @@ SEARCH_ITERATIONS = 4  # Levenberg-Marquardt iterations per hypothesis
 FINAL_ITERATIONS = 6  # for the finalists, from where their short fits ended
 SEARCH_TOL = 3e-2  # a fit of the search ends at a gain under 3 % (the fit method's own rule: 1 %)
 SIDE_ITERATIONS = 0  # the sides check compares the two poses as they stand
+REFINE_ITERATIONS = 12  # an accepted skeleton's body model fit (:func:`refined`), on the small views
 # The hypotheses are told apart on views of this scale (a quarter of the pixels: the distance
 # transforms and outlines cost a quarter); the winner is fitted on at full size.
 SEARCH_SCALE = 0.5
@@ -329,9 +330,10 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
     :data:`VERIFY_IOU`, its sides are confirmed: the body model posed by the skeleton and by its
     mirror image (left and right exchanged, so facing the other way) get a short fit each, and
     the lower robust cost, raised by the share of the feet outside (:func:`avatar_steps.facing.feet_outside`), must
-    be the skeleton's (``sk.sides``). Under the IoU (a limb misread)
+    be the skeleton's (``sk.sides``); its joints are then moved to the body model's, fitted from
+    them for :data:`REFINE_ITERATIONS` (:func:`refined`). Under the IoU (a limb misread)
     or where the mirror fits better, the pose search runs with the aligned skeleton as one of its
-    hypotheses; the lowest robust cost wins."""
+    hypotheses; the lowest robust cost wins (the skeleton's, refined by its fit, or the search's)."""
     from avatar_steps import reference, skeleton
 
     ref = reference.make_reference()
@@ -357,18 +359,41 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
         odd = facing.implausible(fits[0].joints, fits[0].vertices) if fits[0] is not None else []
         sk.sides = {"as_read": cost[0], "mirrored": cost[1], "implausible": odd}
         if cost[0] <= cost[1] and not odd:
-            sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
-            return sk
+            f = _fit(Hypothesis("as read", aligned_start(ref, al)), small_cams, small_masks, fields, REFINE_ITERATIONS)
+            if f is None or facing.implausible(f.joints, f.vertices):
+                sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
+                return sk
+            return refined(sk, f.joints, ref)
     try:
         ps = search_pose(cams, masks, occ, grid.origin, grid.voxel_size, start=aligned_start(ref, al))
     except ValueError:
         return sk
     if ps.winner == "skeleton":
         sk.search = ps.summary()
-        return sk
+        return refined(sk, ps.joints, ref)
     out = as_skeleton(ps)
     out.agreement, out.sides = sk.agreement, sk.sides
     return out
+
+
+def refined(sk: Skeleton, fitted: dict, ref) -> Skeleton:
+    """``sk`` with each joint moved to the body model's fitted from it (``fitted``, HAnim joints):
+    the slices place a joint within a few centimetres (an elbow's bend, a shoulder under a
+    sleeve), the posed body to under one on the calibration half. The slices' joints stay in
+    ``sk.read``; ``sk.source`` is ``"refined"``, ``sk.aligned`` the reference aligned to the
+    new joints (what :func:`avatar_steps.pipeline.align_stage` makes of them)."""
+    from avatar_steps import reference, skeleton
+
+    sk.read = dict(sk.joints)
+    moved = {k: np.asarray(fitted[k], float) for k in sk.joints if k in fitted}
+    # A tip the model has no joint for moves with its limb's end: the foot and the hand keep their direction.
+    for k, v in sk.read.items():
+        end = k.replace("toe_tip", "ankle").replace("hand_tip", "wrist")
+        moved.setdefault(k, v + moved[end] - sk.read[end] if end in moved else v)
+    sk.joints = {k: moved[k] for k in sk.read}
+    sk.source = "refined"
+    sk.aligned = (ref, reference.align(ref, skeleton.skeleton_to_json(sk)["joints"], sk.height))
+    return sk
 
 
 def searched_skeleton(refusal, cams, masks, occ, grid):

@@ -112,11 +112,14 @@ class Skeleton:
     parts: dict  # part name -> centroid curve (k, 3) used for its lines
     forward: np.ndarray  # unit facing direction (horizontal)
     height: float
-    source: str = "skeleton"  # "skeleton" (read from the slices) or "search" (the body model's pose search)
+    # "skeleton" (read from the slices), "refined" (read, then moved to the body model fitted
+    # from them) or "search" (the body model's pose search)
+    source: str = "skeleton"
     search: dict | None = None  # the pose search's ranking of its hypotheses, where it ran
     agreement: float | None = None  # mean silhouette IoU of the reference aligned to the geometric skeleton
     sides: dict | None = None  # robust costs of the body posed as read and mirrored (left and right exchanged)
     aligned: object = None  # (reference, aligned) the check made, for the pipeline to reuse; not written
+    read: dict | None = None  # the joints read from the slices, where the body model moved them
 
 
 @dataclass
@@ -383,6 +386,7 @@ def skeleton_to_json(sk: Skeleton) -> dict:
         **({"silhouette_agreement": sk.agreement} if sk.agreement is not None else {}),
         **({"sides_cost": sk.sides} if sk.sides is not None else {}),
         **({"search": sk.search} if sk.search is not None else {}),
+        **({"read_joints": {k: [float(x) for x in v] for k, v in sk.read.items()}} if sk.read is not None else {}),
     }
 
 

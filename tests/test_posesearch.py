@@ -318,3 +318,29 @@ def test_the_winners_arms_are_refined_again(tmp_path):
     sk, body = _population_pose(tmp_path, 34, 4)
     assert evaluate.swapped_limbs(sk.joints, body.joints) == [], sk.search["winner"]
     assert _mpjpe(sk.joints, body.joints) <= 0.02, sk.search["winner"]
+
+
+def test_an_accepted_skeleton_is_moved_to_the_body_model(wolf_views, wolf):
+    """The slices place wolf's joints within centimetres, the body model fitted from them within
+    one: the accepted skeleton is refined, the slices' joints kept beside it, its sides unchanged,
+    and its aligned reference the one the workflow's align stage makes from skeleton.json."""
+    import json
+
+    cams, masks, _ = wolf_views
+    idx = pipeline.select_views(len(cams), 8)
+    cams, masks = [cams[i] for i in idx], [masks[i] for i in idx]
+    truth = json.loads((wolf / "gt" / "joints.json").read_text())["joints"]
+    h = hull.visual_hull(cams, masks, 128)
+    sk = pipeline.pose_stage(h.occupancy, h.grid, cams, masks).skeleton
+    assert sk.source == "refined" and sk.search is None, sk.source
+    read, moved = _mpjpe(sk.read, truth), _mpjpe(sk.joints, truth)
+    assert moved <= 0.015 and moved <= 0.6 * read, (read, moved)
+    assert evaluate.swapped_limbs(sk.joints, truth) == []
+    # The model has no toe tips: each moves with its ankle, so the foot keeps the slices' direction.
+    for s in "lr":
+        tip, ankle = f"{s}_toe_tip", f"{s}_ankle"
+        assert np.allclose(sk.joints[tip] - sk.joints[ankle], sk.read[tip] - sk.read[ankle])
+    data = json.loads(json.dumps(skeleton.skeleton_to_json(sk)))
+    assert data["source"] == "refined" and set(data["read_joints"]) == set(data["joints"])
+    _, al = pipeline.align_stage(data["joints"], data["height_m"])
+    assert np.array_equal(sk.aligned[1].vertices, al.vertices)

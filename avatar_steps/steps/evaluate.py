@@ -71,7 +71,8 @@ def body_metrics(run: Path, ds: Dataset | None) -> dict:
 
 def pose_metrics(ds: Dataset, sk: dict) -> dict:
     """The skeleton's joint errors (:func:`skeleton_metrics`), where the pose came from
-    (``pose_source``: ``skeleton`` or ``search``) and, after a search, its winner's silhouette IoU."""
+    (``pose_source``: ``skeleton``, ``refined`` or ``search``), the slices' own joints' error where
+    the body model moved them (``read_mpjpe_m``) and, after a search, its winner's silhouette IoU."""
     out = skeleton_metrics(ds, sk["joints"])
     p = ds.root / "gt" / "joints.json"
     if p.is_file():  # a skeleton whose left and right are swapped is worse than a refusal
@@ -79,6 +80,8 @@ def pose_metrics(ds: Dataset, sk: dict) -> dict:
     out["pose_source"] = sk.get("source", "skeleton")
     if "silhouette_agreement" in sk:
         out["pose_agreement_iou"] = sk["silhouette_agreement"]
+    if "read_joints" in sk and "mpjpe_m" in out:
+        out["read_mpjpe_m"] = skeleton_metrics(ds, sk["read_joints"])["mpjpe_m"]
     if "search" in sk:
         out["pose_search_iou"] = sk["search"]["silhouette_iou"]
     return out

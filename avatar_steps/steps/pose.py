@@ -47,7 +47,8 @@ def cmd_skeleton(args) -> None:
     data = skeleton.skeleton_to_json(sk)
     data["elapsed_s"] = pose.timings["fit_skeleton"] + pose.timings.get("pose_search", 0.0)
     io.write_json(run / rf.SKELETON, data)
-    how = "" if sk.source == "skeleton" else f" (the body model's pose search: {sk.search['winner']})"
+    how = {"skeleton": "", "refined": " (refined by the body model)"}.get(sk.source)
+    how = f" (the body model's pose search: {sk.search['winner']})" if how is None else how
     info(f"skeleton: {len(sk.joints)} joints, body {sk.height:.2f} m, facing {np.round(sk.forward, 2).tolist()}{how}")
 
 
