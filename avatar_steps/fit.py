@@ -43,23 +43,9 @@ from avatar_steps.underbody import body_under_clothes
 
 # Bones whose rotation the fit adjusts: the HAnim limbs of the reference (their heads are the
 # skeleton's joints), and the lower spine, so that a leaning or turned torso can bend.
-FIT_BONES = (
-    "spine02",
-    "spine03",
-    "neck01",
-    "neck02",
-    "upperleg01.L",
-    "lowerleg01.L",
-    "foot.L",
-    "upperleg01.R",
-    "lowerleg01.R",
-    "foot.R",
-    "upperarm01.L",
-    "lowerarm01.L",
-    "wrist.L",
-    "upperarm01.R",
-    "lowerarm01.R",
-    "wrist.R",
+FIT_BONES = tuple(
+    "spine02 spine03 neck01 neck02 upperleg01.L lowerleg01.L foot.L upperleg01.R"
+    " lowerleg01.R foot.R upperarm01.L lowerarm01.L wrist.L upperarm01.R lowerarm01.R wrist.R".split()
 )
 SAMPLE_SPACING_M = 0.03  # one fitted vertex per 3 cm cell of the body: about 2000 points
 OUTLINE_STRIDE = 2  # every second outline pixel of each mask
@@ -69,6 +55,9 @@ SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
 # level: a coarse one first saved no time and moved wolf's MPJPE by 10 % (docs/performance.md);
 # a gain of 1 % ends it (3 %: wolf's fit MPJPE 3.5 mm instead of 2.6 at 64^3, for 0.1 s less).
 LEVELS = ((SAMPLE_SPACING_M, OUTLINE_STRIDE, 1e-2),)
+# A small gain ends the fit where it is at least a quarter of the linear model's prediction (a trust
+# region's usual bound): sit_on_air's fit once stopped at its first step, 3.1 px rms (0.35 px on).
+MIN_GAIN_RATIO = 0.25
 
 
 @dataclass
@@ -310,7 +299,17 @@ class _Problem:
 
 
 def fit_body(
-    cameras, masks, shape0, body_pose0, scale0, rotation0, translation0, max_iterations: int = 12, fields=None, tol=None
+    cameras,
+    masks,
+    shape0,
+    body_pose0,
+    scale0,
+    rotation0,
+    translation0,
+    max_iterations: int = 12,
+    fields=None,
+    tol=None,
+    min_ratio: float = MIN_GAIN_RATIO,
 ) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 
@@ -326,6 +325,8 @@ def fit_body(
         the coarser levels take at most as many.
     fields : the masks' :func:`avatar_steps.mapping.silhouette_fields`, when the caller has them.
     tol : the relative gain that ends every level, instead of :data:`LEVELS`' own.
+    min_ratio : a gain under the tolerance ends a level only where it is at least this share of
+        the one the linear model predicted (:func:`avatar_steps.lsq.levenberg_marquardt`).
     """
     fields = silhouette_fields(masks) if fields is None else fields
     # Sampled on the template mesh: the same vertices whatever the start.
@@ -353,7 +354,9 @@ def fit_body(
     evaluations, costs = 0, []
     for idx, stride, gain in levels:
         prob.set_level(idx, stride)
-        x, e, c = levenberg_marquardt(evaluate, x, lower=lo, upper=hi, max_iterations=max_iterations, tol=gain)
+        x, e, c = levenberg_marquardt(
+            evaluate, x, lower=lo, upper=hi, max_iterations=max_iterations, tol=gain, min_ratio=min_ratio
+        )
         evaluations += e
         costs = costs or c[:1]
         costs = [costs[0], c[-1]]

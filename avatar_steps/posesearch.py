@@ -110,6 +110,7 @@ def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
         max_iterations=iterations,
         fields=fields,
         tol=SEARCH_TOL,
+        min_ratio=0.0,  # the search's short fits end at their first small gain (set on the calibration half)
     )
     return res if np.all(np.isfinite(res.vertices)) and np.isfinite(res.cost[-1]) else None
 

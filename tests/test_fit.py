@@ -132,3 +132,26 @@ def test_fit_beats_the_paper_on_poses(name, pose_fits):
     e_paper = evaluate.surface_metrics(paper.vertices, al.faces, ds.body.vertices, ds.body.faces, n=30_000)
     e_fit = evaluate.surface_metrics(V, F, ds.body.vertices, ds.body.faces, n=30_000)
     assert e_fit["surface_mean_m"] <= 0.7 * e_paper["surface_mean_m"], (e_fit, e_paper)
+
+
+def test_a_small_gain_the_model_did_not_foresee_does_not_end_the_fit(tmp_path):
+    """sit_on_air from its refined skeleton's reference: the first step gains under 1 %, where the
+    linear model foresaw far more. Ending there (``min_ratio=0``) left the body 3 px off the
+    silhouettes; the fit goes on to a fraction of a pixel."""
+    import yaml
+    from conftest import REPO
+
+    from avatar_steps import fit, posestarts, synthetic
+    from avatar_steps.dataset import Dataset
+
+    path = REPO / "datasets_synthetic" / "sit_on_air.yaml"
+    spec = synthetic.parse_spec(yaml.safe_load(path.read_text()), path)
+    ds = synthetic.render_spec(spec)
+    synthetic.write_dataset(ds, spec, tmp_path / "sit", path)
+    rec = pipeline.run_pipeline(Dataset(tmp_path / "sit"), pipeline.Options(views=8), avatar=False)
+    s = posestarts.aligned_start(*rec.skeleton.aligned)
+    args = (rec.cameras, rec.masks, s["shape"], s["body_pose"], s["scale"], s["rotation"], s["translation"])
+    stopped = fit.fit_body(*args, max_iterations=20, min_ratio=0.0)
+    res = fit.fit_body(*args, max_iterations=20)
+    assert stopped.evaluations <= 3 and stopped.rms_px > 2.0, (stopped.evaluations, stopped.rms_px)
+    assert res.rms_px < 0.6 and _mpjpe(res.joints, ds.body.joints) < 0.01, (res.rms_px, res.evaluations)
