@@ -15,11 +15,14 @@ from avatar_steps.dataset import Dataset
 from avatar_steps.errors import InputError
 from avatar_steps.pipeline import Options, run_pipeline
 
-# The fit at its old bound of 12 iterations: wolf at 64^3 runs on to 14 by the 1 % rule, and its
-# last, heavily damped steps move along a nearly flat valley of the cost, where the cameras' 1e-9
+# The fit at its old bound of 12 iterations: wolf at 64^3 runs on by the 1 % rule, and its last,
+# heavily damped steps move along a nearly flat valley of the cost, where the cameras' 1e-9
 # round-trip differences move a vertex 0.23 mm (cost 1339.44476 against 1339.44473, the same 37
-# evaluations). Twelve iterations compare what the formats carry.
-OPTIONS = Options(resolution=64, iterations=12)
+# evaluations). No free-form layer: a fitted vertex 0.05 mm away can fall in or out of the
+# outline's band, which moves it by up to its 2 px step (7 to 10 mm at 64^3, 192 of 13 718
+# vertices over 1 mm, the fit itself within 0.05 mm). Twelve iterations and the fitted body compare
+# what the formats carry.
+OPTIONS = Options(resolution=64, iterations=12, freeform=0)
 
 
 def run(*args):
