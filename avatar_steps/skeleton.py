@@ -374,7 +374,7 @@ def _check_proportions(joints: dict, H: float, R: dict) -> None:
 
 def skeleton_to_json(sk: Skeleton) -> dict:
     return {
-        "joints": {k: [float(x) for x in v] for k, v in sk.joints.items()},
+        "joints": _points(sk.joints),
         "limbs": [list(limb) for limb in sk.limbs],
         "boundaries": {
             k: {kk: (vv.tolist() if isinstance(vv, np.ndarray) else vv) for kk, vv in v.items()}
@@ -386,8 +386,12 @@ def skeleton_to_json(sk: Skeleton) -> dict:
         **({"silhouette_agreement": sk.agreement} if sk.agreement is not None else {}),
         **({"sides_cost": sk.sides} if sk.sides is not None else {}),
         **({"search": sk.search} if sk.search is not None else {}),
-        **({"read_joints": {k: [float(x) for x in v] for k, v in sk.read.items()}} if sk.read is not None else {}),
+        **({"read_joints": _points(sk.read)} if sk.read is not None else {}),
     }
+
+
+def _points(joints: dict) -> dict:
+    return {k: [float(x) for x in v] for k, v in joints.items()}
 
 
 def joint_errors(joints: dict, truth: dict, names=EVAL_JOINTS) -> dict:
