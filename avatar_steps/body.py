@@ -338,6 +338,16 @@ def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
         as in the rest pose; with the optional third item it then twists about ``target`` until
         the vector from ``bone_b``'s head to ``bone_a``'s head points as near ``target2`` as it can.
     """
+    p = pose_params(shape, rotations_deg, directions)
+    verts = forward(p)[0] @ MODEL_TO_WORLD.T
+    T = forward(p, skeleton=True)[0]
+    W = np.eye(4)
+    W[:3, :3] = MODEL_TO_WORLD
+    return Posed(verts, W @ T, {k: np.asarray(v).copy() for k, v in p.items()})
+
+
+def pose_params(shape=None, rotations_deg=None, directions=None) -> dict:
+    """:func:`pose_body`'s model parameters alone, without posing the mesh (a tenth of the time)."""
     from scipy.spatial.transform import Rotation
 
     m = model()
@@ -384,11 +394,7 @@ def pose_body(shape=None, rotations_deg=None, directions=None) -> Posed:
             else:
                 delta[j] = Dp
         p["body_pose"] = body_pose
-    verts = forward(p)[0] @ MODEL_TO_WORLD.T
-    T = forward(p, skeleton=True)[0]
-    W = np.eye(4)
-    W[:3, :3] = MODEL_TO_WORLD
-    return Posed(verts, W @ T, {k: np.asarray(v).copy() for k, v in p.items()})
+    return p
 
 
 def hanim_joints(transforms: np.ndarray, vertices: np.ndarray) -> dict:

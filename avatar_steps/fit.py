@@ -35,8 +35,8 @@ import numpy as np
 from avatar_steps import body as body_mod
 from avatar_steps.cameras import Camera
 from avatar_steps.freeform import refine_surface
-from avatar_steps.lsq import levenberg_marquardt
-from avatar_steps.mapping import sample_image, silhouette_fields
+from avatar_steps.lsq import huber_loss, levenberg_marquardt
+from avatar_steps.mapping import outline_samples, sample_image, silhouette_fields
 from avatar_steps.skinning import FD_STEP, SkinnedPoints
 from avatar_steps.skirt import skirt_layer, with_layer
 from avatar_steps.underbody import body_under_clothes
@@ -92,25 +92,6 @@ def sample_vertices(vertices: np.ndarray, spacing: float = SAMPLE_SPACING_M) -> 
     cell = np.floor((vertices - vertices.min(0)) / spacing).astype(np.int64)
     _, first = np.unique(cell, axis=0, return_index=True)
     return np.sort(first)
-
-
-def outline_samples(mask: np.ndarray, field, stride: int = OUTLINE_STRIDE):
-    """Outline pixels of a silhouette (u, v) and their outward unit normals.
-
-    ``field``: the mask's (signed distance, gx, gy) from :func:`avatar_steps.mapping.silhouette_fields`.
-    """
-    import cv2
-
-    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        return np.zeros((0, 2)), np.zeros((0, 2))
-    pts = np.concatenate([c[::stride, 0, :] for c in contours]).astype(np.float64)
-    _, gx, gy = field
-    p = pts.astype(np.int64)
-    n = np.stack([gx[p[:, 1], p[:, 0]], gy[p[:, 1], p[:, 0]]], axis=1).astype(np.float64)
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    ok = norm[:, 0] > 1e-6
-    return pts[ok], n[ok] / norm[ok]
 
 
 def _rows(a: np.ndarray, M: np.ndarray) -> np.ndarray:
@@ -390,6 +371,24 @@ def fit_body(
         evaluations,
         float(np.sqrt(np.sum(r**2) / max(n_data, 1))),
     )
+
+
+def robust_costs(cameras, masks, fields, start: dict, body_poses) -> np.ndarray:
+    """The robust data cost (pixels^2 / 2, no prior) of the body at ``start`` (``aligned.json``'s
+    fields) with each of ``body_poses`` ((B, 64, 3)) in place of its own: no fitting. The same
+    residuals as the fit's (:meth:`_Problem.residuals`), of all B (at least one) skinned at once."""
+    from scipy.spatial import cKDTree
+
+    keys = ("shape", "body_pose", "scale", "rotation", "translation")
+    prob = _Problem(cameras, masks, fields, *(start[k] for k in keys), _template_sample(SAMPLE_SPACING_M))
+    W = prob.body.forward_many(np.clip(prob.shape0, 0.0, 1.0), body_poses) @ prob.A.T + prob.t0  # (B, n, 3)
+    B, cost = len(W), np.zeros(len(W))
+    for cam, terms, (q, normal) in zip(prob.cams, prob.d_out, prob.outlines):
+        for b, p in enumerate(cam.project(W.reshape(-1, 3))[0].reshape(B, -1, 2)):
+            near = cKDTree(p, balanced_tree=False, compact_nodes=False).query(q)[1]
+            cost[b] += huber_loss(sample_image(terms, p)[:, 0]).sum()  # zero inside
+            cost[b] += huber_loss(((p[near] - q) * normal).sum(axis=1)).sum()
+    return 0.5 * cost
 
 
 def _bounds(n: int):

@@ -233,6 +233,25 @@ def reshape_paper(
     return Reshaped(vertices + disp, cnt, per_view)
 
 
+def outline_samples(mask: np.ndarray, field, stride: int):
+    """Outline pixels of a silhouette (u, v) and their outward unit normals.
+
+    ``field``: the mask's (signed distance, gx, gy) from :func:`avatar_steps.mapping.silhouette_fields`.
+    """
+    import cv2
+
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    pts = np.concatenate([c[::stride, 0, :] for c in contours]).astype(np.float64)
+    _, gx, gy = field
+    p = pts.astype(np.int64)
+    n = np.stack([gx[p[:, 1], p[:, 0]], gy[p[:, 1], p[:, 0]]], axis=1).astype(np.float64)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    ok = norm[:, 0] > 1e-6
+    return pts[ok], n[ok] / norm[ok]
+
+
 def signed_distance(mask: np.ndarray) -> np.ndarray:
     """Signed distance (pixels) to a silhouette's outline at its pixels' edges: > 0 outside."""
     import cv2

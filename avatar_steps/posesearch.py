@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from avatar_steps import body as body_mod
-from avatar_steps import facing, fit, mapping, workers
+from avatar_steps import facing, fit, mapping, posestarts, workers
 from avatar_steps.posestarts import Hypothesis, aligned_start, arm_alternatives, hypotheses, state, twin
 from avatar_steps.skeleton import LIMBS, Skeleton
 
@@ -43,6 +43,7 @@ REFINE_ITERATIONS = 12  # an accepted skeleton's body model fit (:func:`refined`
 # transforms and outlines cost a quarter); the winner is fitted on at full size.
 SEARCH_SCALE = 0.5
 MIN_SEARCH_SIDE = 100  # pixels: views are not scaled below this on their shorter side
+SCAN_KEEP = 2  # the winner's arm scan: its poses fitted briefly, per arm, those of the lowest cost as they stand
 
 
 @dataclass
@@ -130,19 +131,27 @@ def _final_fit(start: dict):
     return _fit(Hypothesis("", start), *_VIEWS["final"], FINAL_ITERATIONS)
 
 
-def refine_arms(leads: list, shorts) -> tuple[list, list]:
+def _scan_costs(task):
+    """The robust costs on the small views of one start with each of several body poses (a worker's task)."""
+    start, poses = task
+    cams, masks, fields = _VIEWS["short"]
+    return fit.robust_costs(cams, masks, fields, start, poses)
+
+
+def refine_arms(leads: list, shorts, scan=None) -> tuple[list, list]:
     """Each of ``leads`` with its arms put elsewhere where that lowers the short fit's robust
     cost: each of :func:`avatar_steps.posestarts.arm_alternatives` is fitted by ``shorts`` (a
     callable that fits hypotheses and says for each whether it gave a finite body) and the best
     kept, then the other arm's alternatives are tried from it. One arm at a time: the first round
     turned both arms alike, and a short fit moves one arm's local minimum, not two. The leads are
     refined side by side, each on its own (one call of ``shorts`` a round, for the workers).
+    ``scan(h, done)``: more starts for each round, where given (:func:`search_pose`'s arm scan).
     Returns the refined leads and, for each, every start it tried."""
     best, done = list(leads), [""] * len(leads)
     tried = [[] for _ in leads]
     going = list(range(len(leads)))
     while going:
-        alts = {i: arm_alternatives(best[i], done[i]) for i in going}
+        alts = {i: arm_alternatives(best[i], done[i]) + (scan(best[i], done[i]) if scan else []) for i in going}
         ok = iter(shorts([h for i in going for h in alts[i]]))
         for i in list(going):
             tried[i] += alts[i]
@@ -194,19 +203,30 @@ def search_pose(cameras, masks, occupancy, origin, voxel_size: float, start: dic
                         h.cost, h.rms_px, h.result = float(res.cost[-1]), float(res.rms_px), res
                 return [res is not None for res in results]
 
+            def scan(h: Hypothesis, done: str) -> list:
+                """Each arm not in ``done`` put at every pose of :data:`~avatar_steps.posestarts.ARM_GRID`
+                and scored as it stands on the small views: the :data:`SCAN_KEEP` lowest, as starts.
+                A short fit moves an arm within its basin; the grid looks in all the others."""
+                sides = [s for s in "LR" if s not in done]
+                starts = {s: [posestarts.arm_start(h, k, s) for k in posestarts.ARM_GRID] for s in sides}
+                tasks = [(state(h.result), [a.start["body_pose"] for a in starts[s]]) for s in sides]
+                costs = pool.map(_scan_costs, tasks)
+                return [starts[s][i] for s, c in zip(sides, costs) for i in np.argsort(c, kind="stable")[:SCAN_KEEP]]
+
             def fulls(hs: list) -> list:
                 """The full-size fits of ``hs`` from where their short fits ended (None: not finite)."""
                 return pool.map(_final_fit, [state(h.result) for h in hs])
 
-            ps = _search(occupancy, origin, voxel_size, start, shorts, fulls)
+            ps = _search(occupancy, origin, voxel_size, start, shorts, fulls, scan)
     finally:
         _VIEWS.clear()
     ps.elapsed_s = time.perf_counter() - t
     return ps
 
 
-def _search(occupancy, origin, voxel_size, start, shorts, fulls) -> PoseSearch:
-    """:func:`search_pose`'s rounds, with ``shorts`` and ``fulls`` its short and full-size fits."""
+def _search(occupancy, origin, voxel_size, start, shorts, fulls, scan=None) -> PoseSearch:
+    """:func:`search_pose`'s rounds, with ``shorts`` and ``fulls`` its short and full-size fits and
+    ``scan`` its arm scan."""
     from avatar_steps import reference  # silhouettes: the renderer, only where a search runs
 
     cameras, masks, fields = _VIEWS["final"]
@@ -276,7 +296,7 @@ def _search(occupancy, origin, voxel_size, start, shorts, fulls) -> PoseSearch:
     # (on the calibration half at 4 views this took the MPJPE's p90 from 8.0 to 5.5 cm).
     again = Hypothesis(best.name, state(fitted))
     if shorts([again])[0]:
-        (arms,), more = refine_arms([again], shorts)
+        (arms,), more = refine_arms([again], shorts, scan)
         tried.extend(more[0])
         got = final([arms])[0] if arms is not again else None
         if got is not None and not arms.implausible and got[0] < score:

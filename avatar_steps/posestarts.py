@@ -39,6 +39,20 @@ ARM_ALTERNATIVES = {
     "forearm up": {"lowerarm01": (0.0, 0.0, 90.0)},
 }
 
+# The pose search's scan of each arm (avatar_steps.posesearch.scanned_arms): the upper arm from
+# against the torso to above the shoulder, the forearm straight or bent 45 or 90 degrees forwards
+# or up (the population's arms, -12 to 80 degrees out, elbows to 100). Every pose is scored as it
+# stands, without a fit: it costs a twentieth of a short fit.
+SCAN_ABDUCTION_DEG = (-15.0, 5.0, 25.0, 45.0, 65.0, 85.0)
+SCAN_FOREARM_DEG = {"straight": (0.0, 0.0, 0.0), "forearm forward 45": (-45.0, 0.0, 0.0),
+                    "forearm forward": (-90.0, 0.0, 0.0), "forearm up 45": (0.0, 0.0, 45.0),
+                    "forearm up": (0.0, 0.0, 90.0)}  # fmt: skip
+ARM_GRID = {
+    f"{a:.0f} {f}": {"upperarm01": (0.0, 0.0, a), "lowerarm01": r}
+    for a in SCAN_ABDUCTION_DEG
+    for f, r in SCAN_FOREARM_DEG.items()
+}
+
 
 @dataclass
 class Hypothesis:
@@ -67,16 +81,17 @@ def _arm_rotations(kind: str, side: str) -> dict:
     """Local rotations (degrees) of one side's arm bones for an :data:`ARM_ALTERNATIVES` pose
     (zero rotations left out: the model's rest)."""
     flip = np.array([1.0, 1.0, 1.0]) if side == "L" else np.array([1.0, -1.0, -1.0])  # left to right
-    return {f"{b}.{side}": tuple(np.asarray(r) * flip) for b, r in ARM_ALTERNATIVES[kind].items() if any(r)}
+    bones = ARM_ALTERNATIVES[kind] if kind in ARM_ALTERNATIVES else ARM_GRID[kind]
+    return {f"{b}.{side}": tuple(np.asarray(r) * flip) for b, r in bones.items() if any(r)}
 
 
-@lru_cache(maxsize=32)
+@lru_cache(maxsize=128)  # ARM_ALTERNATIVES' and ARM_GRID's poses of each side: 75
 def _alternative_pose(kind: str, sides: str) -> np.ndarray:
     """The model's body pose with ``sides``' arms at :data:`ARM_ALTERNATIVES` ``kind`` (read-only)."""
     rot = {}
     for side in sides:
         rot.update(_arm_rotations(kind, side))
-    pose = np.array(body_mod.pose_body(START_SHAPE, rotations_deg=rot or None).params["body_pose"][0], float)
+    pose = np.array(body_mod.pose_params(START_SHAPE, rotations_deg=rot or None)["body_pose"][0], float)
     pose.setflags(write=False)
     return pose
 
@@ -144,24 +159,28 @@ def arm_alternatives(h: Hypothesis, done: str = "") -> list:
     ``done``) alone at each of :data:`ARM_ALTERNATIVES`, the rest as fitted, and both hands on
     the hips. The search's first round turns both arms alike and straight; a person often holds
     them differently."""
-    rows = _arm_rows()
     out = []
-    for kind, bones in ARM_ALTERNATIVES.items():
+    for kind in ARM_ALTERNATIVES:
         for sides in ("L", "R", "LR") if kind == "hips" else ("L", "R"):
-            if set(sides) & set(done):
-                continue
-            pose = _alternative_pose(kind, sides)
-            st = state(h.result)
-            bp = np.array(st["body_pose"], float)
-            for side in sides:
-                for b in bones:
-                    bp[rows[side][b]] = pose[rows[side][b]]
-            st["body_pose"] = bp
-            what = (
-                "hands on hips" if sides == "LR" else f"{sides} {kind}" if "forearm" in kind else f"{sides} arm {kind}"
-            )
-            out.append(Hypothesis(f"{h.name}, {what}", st, arms=sides))
+            if not set(sides) & set(done):
+                out.append(arm_start(h, kind, sides))
     return out
+
+
+def arm_start(h: Hypothesis, kind: str, sides: str) -> Hypothesis:
+    """``h``'s fitted body with the arms of ``sides`` ("L", "R" or "LR") at ``kind`` (a name of
+    :data:`ARM_ALTERNATIVES` or :data:`ARM_GRID`; the bones it does not name as fitted)."""
+    rows = _arm_rows()
+    bones = ARM_ALTERNATIVES[kind] if kind in ARM_ALTERNATIVES else ARM_GRID[kind]
+    pose = _alternative_pose(kind, sides)
+    st = state(h.result)
+    bp = np.array(st["body_pose"], float)
+    for side in sides:
+        for b in bones:
+            bp[rows[side][b]] = pose[rows[side][b]]
+    st["body_pose"] = bp
+    what = "hands on hips" if sides == "LR" else f"{sides} {kind}" if "forearm" in kind else f"{sides} arm {kind}"
+    return Hypothesis(f"{h.name}, {what}", st, arms=sides)
 
 
 def twin(h: Hypothesis, floor_y: float, limbs=("arms", "legs")) -> Hypothesis:

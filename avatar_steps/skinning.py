@@ -50,6 +50,22 @@ class SkinnedPoints:
         self.bones, self.rows = list(bones), list(rows)
         self.W = body_mod._weights(key, sparse=True)  # (n, J)
 
+    def _blend(self, T: np.ndarray) -> np.ndarray:
+        """The skinning transforms (B, J, 3, 4) blended at each vertex (B, n, 3, 4): the blends of
+        all B skeletons as one product of the weights (n, J)."""
+        B, nj = T.shape[:2]
+        return (self.W @ T.transpose(1, 0, 2, 3).reshape(nj, B * 12)).reshape(-1, B, 3, 4).transpose(1, 0, 2, 3)
+
+    def forward_many(self, shape: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Vertices (B, n, 3) at one phenotype (6,) in each of ``poses`` (B, 64, 3): one skinning."""
+        coeff, rest = body_mod.identity_state(np.asarray(shape, float).reshape(1, 6), weighted_only=True)
+        B = len(poses)
+        p = self.m.get_rest_pose(batch_dims=(B,))
+        identity = {"rest_skeleton_transforms": np.repeat(rest, B, axis=0)}
+        tf = self.m.prepare_pose(np.asarray(poses, float), p["head_pose"], p["hand_pose"], identity=identity)
+        x = self.template + body_mod.blend_targets(coeff, self.targets).reshape(-1, 3)
+        return affine(self._blend(np.asarray(tf["skinning_transforms"])[:, :, :3, :]), x.astype(np.float64)[None])
+
     def forward(self, shape: np.ndarray, pose: np.ndarray, derivatives: bool = False):
         """Vertices (n, 3); with ``derivatives`` also d v / d shape (n, 3, 6) and
         d v / d pose (n, 3, 3 nb) for the bones' rotation vectors (their rows of ``pose``)."""
@@ -68,9 +84,7 @@ class SkinnedPoints:
             identity={"rest_skeleton_transforms": rest_skeleton},
         )
         T = np.asarray(tf["skinning_transforms"])[:, :, :3, :]  # (B, J, 3, 4)
-        nj = T.shape[1]
-        # The blends of all B skeletons as one product of the weights (n, J).
-        blend = (self.W @ T.transpose(1, 0, 2, 3).reshape(nj, B * 12)).reshape(-1, B, 3, 4).transpose(1, 0, 2, 3)
+        blend = self._blend(T)
         n = len(self.ji)
         x = (self.template + body_mod.blend_targets(coeff[:1], self.targets).reshape(n, 3)).astype(np.float64)
         v = affine(blend[0], x)

@@ -320,6 +320,37 @@ def test_the_winners_arms_are_refined_again(tmp_path):
     assert _mpjpe(sk.joints, body.joints) <= 0.02, sk.search["winner"]
 
 
+def test_the_arm_scan_finds_an_arm_no_alternative_reaches(tmp_path):
+    """Calibration member 42 at 8 views, in a dress, holds its right arm out with the forearm
+    bent up 47 degrees. No alternative's short fit left its basin: the winner's right wrist was
+    20 cm off (4.4 cm MPJPE). The scan puts that arm at every pose of the grid; the best ones,
+    fitted, find it (1.5 cm)."""
+    sk, body = _population_pose(tmp_path, 42, 8)
+    errors = skeleton.joint_errors(sk.joints, body.joints)
+    assert "forearm" in sk.search["winner"].split(",")[-1], sk.search["winner"]
+    assert _mpjpe(sk.joints, body.joints) <= 0.025 and max(errors.values()) <= 0.08, (sk.search["winner"], errors)
+
+
+def test_the_scan_scores_each_pose_as_the_fit_does(wolf_views):
+    """The scan's costs, of all poses skinned at once, are the fit's own robust cost at each."""
+    from avatar_steps import fit, mapping, posestarts
+
+    cams, masks, _ = wolf_views
+    body = body_mod.pose_body(posestarts.START_SHAPE)
+    start = posestarts.start_state(1.75, 0.0, (0.0, 0.0), 0.0, 0.0)
+    h = posestarts.Hypothesis("start", start, result=fit.FitResult(body.vertices, {}, np.asarray(start["shape"]),
+        start["body_pose"], {k: start[k] for k in ("scale", "rotation", "translation")}))  # fmt: skip
+    grid = list(posestarts.ARM_GRID)[::7]
+    poses = [posestarts.arm_start(h, k, "L").start["body_pose"] for k in grid]
+    fields = mapping.silhouette_fields(masks)
+    costs = fit.robust_costs(cams, masks, fields, start, poses)
+    for bp, c in zip(poses, costs):
+        one = fit.fit_body(cams, masks, start["shape"], bp, start["scale"], start["rotation"], start["translation"],
+                           max_iterations=0, fields=fields)  # fmt: skip
+        assert abs(c - one.cost[0]) <= 1e-6 * one.cost[0]
+    assert len(set(np.round(costs))) == len(grid)  # the arm moved: every pose scores differently
+
+
 def test_an_accepted_skeleton_is_moved_to_the_body_model(wolf_views, wolf):
     """The slices place wolf's joints within centimetres, the body model fitted from them within
     one: the accepted skeleton is refined, the slices' joints kept beside it, its sides unchanged,
