@@ -17,7 +17,8 @@ leading facings is then refined alike (:func:`refine_arms`): one arm put elsewhe
 on the hip, its forearm bent forwards or up), the best kept, then the other arm likewise, since
 people hold each arm its own way; then fitted on at full size; the lowest robust cost wins, and
 its arms are refined once more from where its full-size fit ended (it may be a twin, whose arms
-were refined facing the other way).
+were refined facing the other way), each arm then also scanned over a grid of poses scored as they
+stand (:func:`avatar_steps.fit.robust_costs`), the best of them fitted beside the alternatives.
 
 Frames: world metres, +Y up, the subject standing on the hull's lowest voxels.
 """
