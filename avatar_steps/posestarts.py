@@ -39,10 +39,10 @@ ARM_ALTERNATIVES = {
     "forearm up": {"lowerarm01": (0.0, 0.0, 90.0)},
 }
 
-# The pose search's scan of each arm (avatar_steps.posesearch.scanned_arms): the upper arm from
+# The pose search's scan of the winner's arms (avatar_steps.posesearch.search_pose): the upper arm from
 # against the torso to above the shoulder, the forearm straight or bent 45 or 90 degrees forwards
 # or up (the population's arms, -12 to 80 degrees out, elbows to 100). Every pose is scored as it
-# stands, without a fit: it costs a twentieth of a short fit.
+# stands, without a fit: about a twentieth of a short fit each.
 SCAN_ABDUCTION_DEG = (-15.0, 5.0, 25.0, 45.0, 65.0, 85.0)
 SCAN_FOREARM_DEG = {"straight": (0.0, 0.0, 0.0), "forearm forward 45": (-45.0, 0.0, 0.0),
                     "forearm forward": (-90.0, 0.0, 0.0), "forearm up 45": (0.0, 0.0, 45.0),
@@ -78,8 +78,8 @@ def _start_body(arms_deg: float):
 
 
 def _arm_rotations(kind: str, side: str) -> dict:
-    """Local rotations (degrees) of one side's arm bones for an :data:`ARM_ALTERNATIVES` pose
-    (zero rotations left out: the model's rest)."""
+    """Local rotations (degrees) of one side's arm bones for a pose of :data:`ARM_ALTERNATIVES` or
+    :data:`ARM_GRID` (zero rotations left out: the model's rest)."""
     flip = np.array([1.0, 1.0, 1.0]) if side == "L" else np.array([1.0, -1.0, -1.0])  # left to right
     bones = ARM_ALTERNATIVES[kind] if kind in ARM_ALTERNATIVES else ARM_GRID[kind]
     return {f"{b}.{side}": tuple(np.asarray(r) * flip) for b, r in bones.items() if any(r)}
@@ -87,7 +87,8 @@ def _arm_rotations(kind: str, side: str) -> dict:
 
 @lru_cache(maxsize=128)  # ARM_ALTERNATIVES' and ARM_GRID's poses of each side: 75
 def _alternative_pose(kind: str, sides: str) -> np.ndarray:
-    """The model's body pose with ``sides``' arms at :data:`ARM_ALTERNATIVES` ``kind`` (read-only)."""
+    """The model's body pose with ``sides``' arms at ``kind``, a pose of :data:`ARM_ALTERNATIVES`
+    or :data:`ARM_GRID` (read-only)."""
     rot = {}
     for side in sides:
         rot.update(_arm_rotations(kind, side))
