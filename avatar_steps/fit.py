@@ -376,19 +376,11 @@ def fit_body(
 def robust_costs(cameras, masks, fields, start: dict, body_poses) -> np.ndarray:
     """The robust data cost (pixels^2 / 2, no prior) of the body at ``start`` (``aligned.json``'s
     fields) with each of ``body_poses`` ((B, 64, 3)) in place of its own: no fitting. The same
-    residuals as the fit's (:meth:`_Problem.residuals`), of all B (at least one) skinned at once."""
-    from scipy.spatial import cKDTree
-
+    residuals as the fit's (:meth:`_Problem.residuals`), the B bodies (at least one) skinned at once."""
     keys = ("shape", "body_pose", "scale", "rotation", "translation")
     prob = _Problem(cameras, masks, fields, *(start[k] for k in keys), _template_sample(SAMPLE_SPACING_M))
     W = prob.body.forward_many(np.clip(prob.shape0, 0.0, 1.0), body_poses) @ prob.A.T + prob.t0  # (B, n, 3)
-    B, cost = len(W), np.zeros(len(W))
-    for cam, terms, (q, normal) in zip(prob.cams, prob.d_out, prob.outlines):
-        for b, p in enumerate(cam.project(W.reshape(-1, 3))[0].reshape(B, -1, 2)):
-            near = cKDTree(p, balanced_tree=False, compact_nodes=False).query(q)[1]
-            cost[b] += huber_loss(sample_image(terms, p)[:, 0]).sum()  # zero inside
-            cost[b] += huber_loss(((p[near] - q) * normal).sum(axis=1)).sum()
-    return 0.5 * cost
+    return np.array([0.5 * float(np.sum(huber_loss(prob.residuals(V)))) for V in W])
 
 
 def _bounds(n: int):
