@@ -136,6 +136,7 @@ def hypotheses(occupancy: np.ndarray, origin, voxel_size: float, start: dict | N
     return out
 
 
+@lru_cache(maxsize=1)  # read by every arm start: the model's rows do not change
 def _arm_rows() -> dict:
     """Rows of the model's body pose of each side's bones: {"L": {"upperarm01": row, ...}, ...}."""
     m = body_mod.model()
