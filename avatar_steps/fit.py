@@ -13,7 +13,8 @@ masks agree in both directions, in every view:
   distance transform at the projected vertex (pixels, zero inside);
 * **mask not covered by the body**: every outline pixel of a mask should have a
   projected vertex on it; residual = the signed distance, along the outline's
-  normal, from the outline pixel to the nearest projected vertex (pixels).
+  normal, from the outline pixel to the nearest projected vertex (pixels);
+* **priors**: phenotype and limb rotations near the start, and the scale near 1 (:data:`SCALE_PRIOR`).
 
 Jacobians: the vertices' exact derivatives through the skinning and the shape blend
 (:class:`avatar_steps.skinning.SkinnedPoints`), chained through the projection and the
@@ -51,6 +52,9 @@ SAMPLE_SPACING_M = 0.03  # one fitted vertex per 3 cm cell of the body: about 20
 OUTLINE_STRIDE = 2  # every second outline pixel of each mask
 POSE_PRIOR = 4.0  # pixels of residual per radian of limb rotation away from the start
 SHAPE_PRIOR = 2.0  # pixels per unit of phenotype away from the start
+# Pixels per unit of log scale away from 1 at 8 views (x sqrt(views / 8)), not capped by the robust loss:
+# the model is metric; a coat was a baby scaled 2.4 times without it. 100, 300, 1000 tried: 300.
+SCALE_PRIOR = 300.0
 # Coarse to fine: (vertex spacing m, outline stride px, relative gain that ends the level). One
 # level: a coarse one first saved no time and moved wolf's MPJPE by 10 % (docs/performance.md);
 # a gain of 1 % ends it (3 %: wolf's fit MPJPE 3.5 mm instead of 2.6 at 64^3, for 0.1 s less).
@@ -149,7 +153,7 @@ class _Problem:
     """Residuals and Jacobian of the silhouette fit for one set of views."""
 
     def __init__(self, cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, idx):
-        self.m = body_mod.model()
+        self.m, self.scale_prior, self.log_scale0 = body_mod.model(), 0.0, float(np.log(scale0))
         names = list(self.m.joint_names)
         pose_joints = self.m.pose_joint_indices["body_pose"]
         rows = {j: r for r, j in enumerate(pose_joints)}
@@ -272,10 +276,12 @@ class _Problem:
 
     def prior(self, x: np.ndarray):
         k = 6 + self.n_pose
-        r = np.concatenate([SHAPE_PRIOR * (x[:6] - self.shape0), POSE_PRIOR * (x[6:k] - self.x0()[6:k])])
-        Jr = np.zeros((k, len(x)))
+        scale = self.scale_prior * (self.log_scale0 + x[-1])  # the last row: the log of the whole scale
+        r = np.concatenate([SHAPE_PRIOR * (x[:6] - self.shape0), POSE_PRIOR * (x[6:k] - self.x0()[6:k]), [scale]])
+        Jr = np.zeros((k + 1, len(x)))
         Jr[:6, :6] = SHAPE_PRIOR * np.eye(6)
         Jr[6:k, 6:k] = POSE_PRIOR * np.eye(k - 6)
+        Jr[k, -1] = self.scale_prior
         return r, Jr
 
 
@@ -291,6 +297,7 @@ def fit_body(
     fields=None,
     tol=None,
     min_ratio: float = MIN_GAIN_RATIO,
+    scale_prior: float | None = None,
 ) -> FitResult:
     """Fit the Anny body (phenotype, limb rotations, similarity) to silhouettes.
 
@@ -308,11 +315,13 @@ def fit_body(
     tol : the relative gain that ends every level, instead of :data:`LEVELS`' own.
     min_ratio : a gain under the tolerance ends a level only where it is at least this share of
         the one the linear model predicted (:func:`avatar_steps.lsq.levenberg_marquardt`).
+    scale_prior : pixels per unit of the placement's log scale away from 1 at 8 views (None: :data:`SCALE_PRIOR`).
     """
     fields = silhouette_fields(masks) if fields is None else fields
     # Sampled on the template mesh: the same vertices whatever the start.
     levels = [(_template_sample(sp), stride, t if tol is None else tol) for sp, stride, t in LEVELS]
     prob = _Problem(cameras, masks, fields, shape0, body_pose0, scale0, rotation0, translation0, levels[-1][0])
+    prob.scale_prior = (SCALE_PRIOR if scale_prior is None else scale_prior) * np.sqrt(len(cameras) / 8.0)
 
     last = {}  # the samples of the last residuals: a Jacobian at an accepted step reuses them
 
@@ -336,7 +345,7 @@ def fit_body(
     for idx, stride, gain in levels:
         prob.set_level(idx, stride)
         x, e, c = levenberg_marquardt(
-            evaluate, x, lower=lo, upper=hi, max_iterations=max_iterations, tol=gain, min_ratio=min_ratio
+            evaluate, x, lower=lo, upper=hi, max_iterations=max_iterations, tol=gain, min_ratio=min_ratio, plain=1
         )
         evaluations += e
         costs = costs or c[:1]

@@ -16,6 +16,7 @@ def levenberg_marquardt(
     huber: float = HUBER_PX,
     tol: float = 1e-4,
     min_ratio: float = 0.0,
+    plain: int = 0,
 ):
     """Robust (Huber, iteratively reweighted) Levenberg-Marquardt within bounds.
 
@@ -25,18 +26,24 @@ def levenberg_marquardt(
     A step whose relative gain is under ``tol`` ends the iterations where that gain is at least
     ``min_ratio`` times the one the reweighted linear model predicted for it: a small gain the
     model did not foresee (the start far from the minimum, the cost curving away) is no sign of
-    convergence (0: every small gain ends them).
+    convergence (0: every small gain ends them). The last ``plain`` residuals are squared as they
+    are, never reweighted: a prior the robust loss must not cap.
     Returns (x, residual evaluations, robust cost after every accepted step).
     """
     from scipy.linalg import cho_factor, cho_solve
 
+    def robust(r):
+        n = len(r) - plain
+        return 0.5 * (float(np.sum(huber_loss(r[:n], huber))) + float(np.sum(r[n:] ** 2)))
+
     x = np.clip(np.asarray(x0, float), lower, upper)
     r, J = evaluate(x, max_iterations > 0)  # no iteration: the cost alone (the sides check's)
-    cost = 0.5 * float(np.sum(huber_loss(r, huber)))
+    cost = robust(r)
     costs, evaluations, lam = [cost], 1, 1e-3
     for it in range(max_iterations):
         a = np.abs(r)
         w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
+        w[len(w) - plain :] = 1.0
         A = J.T @ (w[:, None] * J)
         g = J.T @ (w * r)
         d = np.maximum(np.diag(A), 1e-9)
@@ -47,7 +54,7 @@ def levenberg_marquardt(
             xn = np.clip(x + dx, lower, upper)
             rn, _ = evaluate(xn, False)
             evaluations += 1
-            cn = 0.5 * float(np.sum(huber_loss(rn, huber)))
+            cn = robust(rn)
             if cn < cost:
                 accepted = True
                 break

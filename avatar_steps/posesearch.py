@@ -99,7 +99,7 @@ def finalists(ranked: list, facings: list) -> list:
     return sorted(best.values(), key=lambda h: h.cost)[:2]
 
 
-def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
+def _fit(h: Hypothesis, cameras, masks, fields, iterations: int, scale_prior: float | None = None):
     s = h.start
     res = fit.fit_body(
         cameras,
@@ -113,6 +113,7 @@ def _fit(h: Hypothesis, cameras, masks, fields, iterations: int):
         fields=fields,
         tol=SEARCH_TOL,
         min_ratio=0.0,  # the search's short fits end at their first small gain (set on the calibration half)
+        scale_prior=scale_prior,
     )
     return res if np.all(np.isfinite(res.vertices)) and np.isfinite(res.cost[-1]) else None
 
@@ -381,7 +382,11 @@ def checked_skeleton(sk: Skeleton, cams, masks, occ, grid) -> Skeleton:
         odd = facing.implausible(fits[0].joints, fits[0].vertices) if fits[0] is not None else []
         sk.sides = {"as_read": cost[0], "mirrored": cost[1], "implausible": odd}
         if cost[0] <= cost[1] and not odd:
-            f = _fit(Hypothesis("as read", aligned_start(ref, al)), small_cams, small_masks, fields, REFINE_ITERATIONS)
+            # No scale prior: the aligned reference's scale is the height's over the neutral body's, not
+            # near 1, and its short fit moves joints, not the phenotype (wolf's MPJPE 3.0 to 3.7 mm with it).
+            f = _fit(
+                Hypothesis("as read", aligned_start(ref, al)), small_cams, small_masks, fields, REFINE_ITERATIONS, 0.0
+            )
             if f is None or facing.implausible(f.joints, f.vertices):
                 sk.aligned = (ref, al)  # the neutral reference aligned to these joints: what align_stage makes
                 return sk

@@ -1,15 +1,16 @@
 """Beyond the paper: the body under the clothes, where the silhouettes show that clothes are worn.
 
 The fit (:mod:`avatar_steps.fit`) explains the clothed silhouettes, so under loose clothes its
-body comes out as thick as the clothes, mostly through the placement's scale: the body model is
-metric, and every person it can be is at scale 1. Where the fitted scale is over
-:data:`SCALE_GATE`, the body under the clothes is taken halfway between the fitted body and the
-model's neutral body (every phenotype value 0.5, scale 1) in the same pose, its height that of
-the fitted body less :data:`HAIR_AND_SOLES_M`, standing on the fitted body's floor at its centre.
+body comes out as thick as the clothes: as heavy as the model can be, then scaled up. The body
+model is metric and every person it can be is at scale 1 (the fit's :data:`avatar_steps.fit.SCALE_PRIOR`
+keeps it near there), so a fitted scale over :data:`SCALE_GATE` says the silhouettes show clothes;
+the body under them is then taken halfway between the fitted body and the model's neutral body
+(every phenotype value 0.5, scale 1) in the same pose, its height that of the fitted body less
+:data:`HAIR_AND_SOLES_M`, standing on the fitted body's floor at its centre.
 
 The constants were set on the population's calibration half at 8 views, 128^3 (its 26 clothed
-members against their ``gt/body.ply``; the unclothed 24 fit at scales 0.977 to 1.039, the
-clothed at 1.124 to 2.37). Frames: world metres, +Y up.
+members against their ``gt/body.ply``; the unclothed 24 fit at scales 0.993 to 1.011, the
+clothed at 1.018 to 1.103 but one, a coat at 0.985). Frames: world metres, +Y up.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from avatar_steps import body as body_mod
 
-SCALE_GATE = 1.08  # a fitted scale over this says the silhouettes show clothes
+SCALE_GATE = 1.015  # a fitted scale over this says the silhouettes show clothes
 HAIR_AND_SOLES_M = 0.03  # what hair and shoes add to a clothed person's height
 PRIOR_WEIGHT = 0.5  # the neutral body's share of the body under the clothes
 HEIGHTS = np.linspace(0.0, 1.0, 41)  # the height phenotype values tried

@@ -134,16 +134,18 @@ def test_fit_beats_the_paper_on_poses(name, pose_fits):
     assert e_fit["surface_mean_m"] <= 0.7 * e_paper["surface_mean_m"], (e_fit, e_paper)
 
 
-def test_a_small_gain_the_model_did_not_foresee_does_not_end_the_fit(tmp_path):
+def test_a_small_gain_the_model_did_not_foresee_does_not_end_the_fit(tmp_path, monkeypatch):
     """sit_on_air from its refined skeleton's reference: the first step gains under 1 %, where the
     linear model foresaw far more. Ending there (``min_ratio=0``) left the body 3 px off the
-    silhouettes; the fit goes on to a fraction of a pixel."""
+    silhouettes; the fit goes on to a fraction of a pixel. Without the scale prior, as it was
+    found: with it the search gives sit_on_air another start."""
     import yaml
     from conftest import REPO
 
     from avatar_steps import fit, posestarts, synthetic
     from avatar_steps.dataset import Dataset
 
+    monkeypatch.setattr(fit, "SCALE_PRIOR", 0.0)
     path = REPO / "datasets_synthetic" / "sit_on_air.yaml"
     spec = synthetic.parse_spec(yaml.safe_load(path.read_text()), path)
     ds = synthetic.render_spec(spec)
@@ -155,3 +157,21 @@ def test_a_small_gain_the_model_did_not_foresee_does_not_end_the_fit(tmp_path):
     res = fit.fit_body(*args, max_iterations=20)
     assert stopped.evaluations <= 3 and stopped.rms_px > 2.0, (stopped.evaluations, stopped.rms_px)
     assert res.rms_px < 0.6 and _mpjpe(res.joints, ds.body.joints) < 0.01, (res.rms_px, res.evaluations)
+
+
+def test_a_prior_row_is_squared_not_capped_by_the_robust_loss():
+    """One unknown x, a data residual x - 10 and a prior 0.7 x (``plain=1``): the minimum of
+    Huber(x - 10) + (0.7 x)^2 is where their slopes balance, x = k / 0.49 (k the Huber bound, the
+    data residual beyond it). Reweighted too, the prior's slope would be capped under the data's
+    and x would go to the data's 10."""
+    from avatar_steps.lsq import HUBER_PX, levenberg_marquardt
+
+    def evaluate(x, want_jac):
+        r = np.array([x[0] - 10.0, 0.7 * x[0]])
+        return r, np.array([[1.0], [0.7]]) if want_jac else None
+
+    lo, hi = np.array([-np.inf]), np.array([np.inf])
+    x, _, _ = levenberg_marquardt(evaluate, [0.0], lo, hi, max_iterations=50, tol=1e-12, plain=1)
+    assert abs(x[0] - HUBER_PX / 0.49) < 1e-3, x
+    x, _, _ = levenberg_marquardt(evaluate, [0.0], lo, hi, max_iterations=50, tol=1e-12)
+    assert x[0] > 8.0, x

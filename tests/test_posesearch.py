@@ -45,6 +45,22 @@ def test_a_dress_gets_its_pose_from_the_search(dress):
     assert data["source"] == "search" and data["search"]["winner"] == sk.search["winner"]
 
 
+def test_a_dress_is_fitted_at_the_scale_of_a_person(dress):
+    """From the reference aligned to the true joints: without the scale prior the dress is
+    explained by a body scaled up by over a fifth; with it the scale stays within 8 % of 1, where a
+    person of the model's is, and the joints come out nearer the truth."""
+    from avatar_steps import fit, posestarts, reference
+
+    ds, cams, masks, _ = dress
+    ref = reference.make_reference()
+    al = reference.align(ref, ds.body.joints, float(ds.body.joints["head_top"][1]))
+    s = posestarts.aligned_start(ref, al)
+    args = (cams, masks, s["shape"], s["body_pose"], s["scale"], s["rotation"], s["translation"])
+    held, free = fit.fit_body(*args), fit.fit_body(*args, scale_prior=0.0)
+    assert held.similarity["scale"] < 1.08 and free.similarity["scale"] > 1.2, (held.similarity, free.similarity)
+    assert _mpjpe(held.joints, ds.body.joints) < _mpjpe(free.joints, ds.body.joints)
+
+
 def test_the_search_tells_left_from_right(wolf_views, wolf):
     """On the unclothed wolf the search alone (no geometric skeleton) finds the joints and their sides."""
     import json
@@ -195,12 +211,18 @@ def test_hypotheses_face_across_the_chest():
 
 
 @pytest.mark.parametrize("name", ["arms_crossed", "hands_on_hips"])
-def test_arms_against_the_torso_get_a_pose(name):
+def test_arms_against_the_torso_get_a_pose(name, tmp_path):
     """Forearms folded across the torso or hands on the hips join the arms to the torso in the
-    hull: the geometric skeleton cannot read them; the search (or the check) gives the pose."""
-    ds, cams, masks = _render(name)
-    h = hull.visual_hull(cams, masks, 128)
-    sk = pipeline.pose_stage(h.occupancy, h.grid, cams, masks).skeleton
+    hull: the geometric skeleton cannot read them; the search (or the check) gives the pose, from
+    the dataset's images as a user's run has it (8 views, 128^3)."""
+    from avatar_steps.dataset import Dataset
+
+    path = REPO / "datasets_synthetic" / f"{name}.yaml"
+    spec = synthetic.parse_spec(yaml.safe_load(path.read_text()), path)
+    ds = synthetic.render_spec(spec)
+    synthetic.write_dataset(ds, spec, tmp_path / name, path)
+    rec = pipeline.run_pipeline(Dataset(tmp_path / name), pipeline.Options(views=8, resolution=128), avatar=False)
+    sk = rec.skeleton
     assert isinstance(sk, skeleton.Skeleton), sk
     assert _mpjpe(sk.joints, ds.body.joints) <= 0.04
     assert evaluate.swapped_limbs(sk.joints, ds.body.joints) == []
@@ -332,7 +354,8 @@ def test_the_arm_scan_finds_an_arm_no_alternative_reaches(tmp_path):
 
 
 def test_the_scan_scores_each_pose_as_the_fit_does(wolf_views):
-    """The scan's costs, of all poses skinned at once, are the fit's own robust cost at each."""
+    """The scan's costs, of all poses skinned at once, are the fit's own robust cost at each (its
+    data terms: the scale prior, the same for every pose, left out)."""
     from avatar_steps import fit, mapping, posestarts
 
     cams, masks, _ = wolf_views
@@ -346,7 +369,7 @@ def test_the_scan_scores_each_pose_as_the_fit_does(wolf_views):
     costs = fit.robust_costs(cams, masks, fields, start, poses)
     for bp, c in zip(poses, costs):
         one = fit.fit_body(cams, masks, start["shape"], bp, start["scale"], start["rotation"], start["translation"],
-                           max_iterations=0, fields=fields)  # fmt: skip
+                           max_iterations=0, fields=fields, scale_prior=0.0)  # fmt: skip
         assert abs(c - one.cost[0]) <= 1e-6 * one.cost[0]
     assert len(set(np.round(costs))) == len(grid)  # the arm moved: every pose scores differently
 

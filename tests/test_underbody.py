@@ -11,8 +11,8 @@ from avatar_steps import underbody
 
 def _fit(scale: float, weight: float = 0.5, height: float = 0.5):
     """A fit of the body of that ``weight`` and ``height`` phenotype (else neutral) in its rest
-    pose, placed at ``scale``. A clothed fit comes out heavy, short and scaled up: the jacket's
-    at weight 1.0, height 0.40, scale 1.19 (docs/method.md)."""
+    pose, placed at ``scale``. A clothed fit comes out heavy and scaled up: the jacket's at
+    weight 1.0, height 0.47, scale 1.06 (docs/method.md)."""
     p = body_mod.model().get_rest_pose(batch_dims=(1,))
     p["shape"] = np.full((1, 6), 0.5)
     p["shape"][0, 3:5] = weight, height
@@ -28,7 +28,7 @@ def test_no_clothes_shown_leaves_the_fitted_body():
 
 
 def test_an_inflated_fit_gets_halfway_to_the_neutral_body_of_its_height():
-    fit = _fit(1.2, weight=1.0, height=0.4)
+    fit = _fit(1.06, weight=1.0, height=0.47)
     W = fit.vertices
     U = underbody.body_under_clothes(fit)
     assert U.shape == W.shape and np.all(np.isfinite(U))
